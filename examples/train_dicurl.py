@@ -1,0 +1,37 @@
+"""Train DiCuRL (or one of its variants) on a point maze.
+
+    python examples/train_dicurl.py                                  # DiCuRL on PointUMaze
+    python examples/train_dicurl.py env=PointNMaze seed=3 total_steps=200000 output_dir=runs/n3
+    python examples/train_dicurl.py method=dicurl_st                 # s_T strategy (Supp. B)
+    python examples/train_dicurl.py xi_q=0                           # ablation without Q (Fig. 4)
+    python examples/train_dicurl.py method=sac_random_start          # SAC baseline (Fig. 5)
+
+Every setting of :class:`torchrl_dicurl.trainers.DiCuRLConfig` is an override. Interrupt it
+with Ctrl-C (or ``kill``) and run the same command again: it resumes from its checkpoint.
+"""
+from __future__ import annotations
+
+import logging
+
+import hydra
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_dicurl.trainers import DiCuRLConfig, train
+
+ConfigStore.instance().store(name="train_dicurl", node=DiCuRLConfig)
+
+
+@hydra.main(version_base=None, config_name="train_dicurl")
+def main(cfg: DictConfig) -> None:
+    config = DiCuRLConfig(**OmegaConf.to_container(cfg, resolve=True))
+    summary = train(config)
+    logging.getLogger(__name__).info(
+        "done: %d env steps, final success %.2f, steps to success 1.0: %s (summary in %s/summary.json)",
+        summary["env_steps"], summary["final_success_rate"] or 0.0,
+        summary["steps_to_success_1.0"], config.output_dir,
+    )
+
+
+if __name__ == "__main__":
+    main()

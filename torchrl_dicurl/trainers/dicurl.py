@@ -1,0 +1,283 @@
+"""Assembles Algorithm 2 from TorchRL parts and this library's modules, hooks and proposers.
+
+:func:`build_run` wires the parts; :func:`train` runs them with checkpoint/resume and
+writes ``metrics.csv`` and ``summary.json``. The Hydra script ``examples/train_dicurl.py``
+is a thin shell around :func:`train`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torchrl.checkpoint import Checkpoint, CheckpointRotation, GlobalRNGState
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
+
+from torchrl_dicurl.curriculum.proposers import (
+    DiffusionGoalProposer,
+    FinalStateGoalProposer,
+    GoalProposer,
+    PassThroughGoalProposer,
+)
+from torchrl_dicurl.envs import make_env
+from torchrl_dicurl.modules.aim import AIMPotential
+from torchrl_dicurl.modules.diffusion import GoalDenoiser, GoalDiffusion
+from torchrl_dicurl.objectives.aim import AIMLoss
+from torchrl_dicurl.objectives.diffusion_goal import DiffusionGoalLoss
+from torchrl_dicurl.trainers.builders import (
+    make_her_replay_buffer,
+    make_logger,
+    make_sac_loss,
+    make_sac_networks,
+)
+from torchrl_dicurl.trainers.config import DiCuRLConfig
+from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHook
+from torchrl_dicurl.trainers.trajectories import TrajectoryPool
+from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
+from torchrl_dicurl.transforms.curriculum import CurriculumGoalTransform, sparse_goal_reward
+
+logger = logging.getLogger(__name__)
+
+SUCCESS_THRESHOLDS = (0.3, 1.0)
+
+
+@dataclass
+class DiCuRLRun:
+    """Everything one run is made of, so tests and plots can reach each part."""
+
+    cfg: DiCuRLConfig
+    trainer: Trainer
+    train_env: TransformedEnv
+    eval_env: EnvBase
+    curriculum: CurriculumGoalTransform
+    proposer: GoalProposer
+    diffusion: GoalDiffusion
+    aim_loss: AIMLoss
+    evaluation: EvaluationHook
+    checkpoint_dir: Path
+
+
+def _maze(env: EnvBase) -> Any:
+    """The gymnasium maze behind a TorchRL env (for goal bounds and desired-goal samples)."""
+    return env.base_env._env.unwrapped
+
+
+def _make_proposer(cfg: DiCuRLConfig, diffusion: GoalDiffusion, maze: Any) -> GoalProposer:
+    bounds = {"goal_low": maze.goal_low, "goal_high": maze.goal_high}
+    if cfg.method == "dicurl":
+        return DiffusionGoalProposer(
+            diffusion, noise_std=cfg.curriculum_goal_noise, cost=cfg.selection_cost, **bounds
+        )
+    if cfg.method == "dicurl_st":
+        return FinalStateGoalProposer(diffusion, noise_std=cfg.curriculum_goal_noise, **bounds)
+    return PassThroughGoalProposer()
+
+
+def _env_kwargs(cfg: DiCuRLConfig) -> dict[str, Any]:
+    kwargs = dict(cfg.env_kwargs)
+    if cfg.method == "sac_random_start":
+        kwargs["random_start"] = True
+    return kwargs
+
+
+def _reward_fn(cfg: DiCuRLConfig, aim_loss: AIMLoss):
+    """Reward of a (relabelled) replay transition: AIM (Sec. 3.3) or the sparse maze reward."""
+    if cfg.reward == "aim":
+        def aim_reward(td):
+            return aim_loss.reward(td["next", "achieved_goal"], td["desired_goal"]).detach()
+
+        return aim_reward
+
+    def sparse_reward(td):
+        return sparse_goal_reward(td["next", "achieved_goal"], td["desired_goal"])
+
+    return sparse_reward
+
+
+def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
+    """Builds every part of a run from its config (nothing is trained yet).
+
+    Args:
+        cfg: the run's settings.
+
+    Returns:
+        The assembled run; ``run.trainer.train()`` trains it.
+
+    Examples:
+        >>> cfg = DiCuRLConfig(total_steps=300, hidden_dim=32, init_random_steps=100,
+        ...                    output_dir="/tmp/dicurl-doc")  # doctest: +SKIP
+        >>> run = build_run(cfg)  # doctest: +SKIP
+    """
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    output_dir = Path(cfg.output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+
+    base_env = make_env(cfg.env, seed=cfg.seed, device=cfg.device, **_env_kwargs(cfg))
+    maze = _maze(base_env)
+    goal_dim, state_dim = maze.goal_low.shape[0], base_env.observation_spec["observation"].shape[-1]
+    diffusion = GoalDiffusion(
+        GoalDenoiser(goal_dim, state_dim, hidden_dim=cfg.denoiser_hidden_dim),
+        n_steps=cfg.diffusion_steps,
+        goal_low=maze.goal_low,
+        goal_high=maze.goal_high,
+    )
+    proposer = _make_proposer(cfg, diffusion, maze)
+    curriculum = CurriculumGoalTransform(proposer, distance_threshold=maze.distance_threshold)
+    train_env = TransformedEnv(base_env, curriculum)
+    eval_env = make_env(cfg.env, seed=cfg.seed + 10_000, device=cfg.device, **cfg.env_kwargs)
+
+    actor, qvalue = make_sac_networks(train_env, hidden_dim=cfg.hidden_dim, num_layers=cfg.num_layers, device=cfg.device)
+    sac_loss, target_updater = make_sac_loss(actor, qvalue, gamma=cfg.gamma, tau=cfg.tau, alpha_init=cfg.alpha_init)
+
+    aim_loss = AIMLoss(AIMPotential(goal_dim), lambda_=cfg.resolved_aim_lambda)
+    replay_buffer = make_her_replay_buffer(
+        _reward_fn(cfg, aim_loss), capacity=cfg.buffer_capacity, batch_size=cfg.batch_size, her_ratio=cfg.her_ratio
+    )
+    if cfg.reward == "aim":
+        replay_buffer.append_transform(AIMRewardTransform(aim_loss))
+
+    collector = Collector(
+        train_env,
+        actor,
+        frames_per_batch=cfg.frames_per_batch,
+        total_frames=-1,  # the Trainer stops at cfg.total_steps, also after a resume
+        init_random_frames=cfg.init_random_steps,
+    )
+    checkpoint_dir = output_dir / "checkpoints"
+    trainer = Trainer(
+        collector=collector,
+        total_frames=cfg.total_steps,
+        frame_skip=1,
+        optim_steps_per_batch=max(1, round(cfg.frames_per_batch * cfg.updates_per_step)),
+        loss_module=sac_loss,
+        optimizer=torch.optim.Adam(sac_loss.parameters(), lr=cfg.lr),
+        logger=make_logger(cfg.logger, str(output_dir), exp_name="logs"),
+        progress_bar=cfg.progress_bar,
+        log_interval=0,
+        save_trainer_interval=cfg.checkpoint_every_steps,
+        checkpoint=Checkpoint(rng=GlobalRNGState(), diffusion=diffusion, aim=aim_loss),
+        checkpoint_rotation=CheckpointRotation(checkpoint_dir, keep_last=1),
+    )
+    ReplayBufferTrainer(replay_buffer, batch_size=cfg.batch_size).register(trainer)
+    trainer.register_op("post_optim", TargetNetUpdaterHook(target_updater))
+    if cfg.reward == "aim" or cfg.uses_curriculum:
+        aim_optimizer = torch.optim.Adam(aim_loss.parameters(), lr=cfg.aim_lr)
+        AIMHook(aim_loss, aim_optimizer, replay_buffer, every_steps=cfg.aim_every_steps,
+                iterations=cfg.aim_iterations, batch_size=cfg.aim_batch_size).register(trainer)
+    if cfg.uses_curriculum:
+        diffusion_loss = DiffusionGoalLoss(diffusion, sac_loss, aim_loss, xi_d=cfg.xi_d, xi_q=cfg.xi_q, xi_r=cfg.xi_r)
+        CurriculumHook(
+            diffusion_loss,
+            torch.optim.Adam(diffusion.parameters(), lr=cfg.diffusion_lr),
+            proposer,
+            replay_buffer,
+            TrajectoryPool(cfg.pool_trajectories),
+            lambda n: torch.as_tensor(maze.sample_desired_goals(n), dtype=torch.float32),
+            every_episodes=cfg.curriculum_every_episodes,
+            iterations=cfg.curriculum_iterations,
+            batch_size=cfg.curriculum_batch_size,
+            n_desired_goals=cfg.n_desired_goals,
+        ).register(trainer)
+    evaluation = EvaluationHook(
+        eval_env, actor, every_steps=cfg.eval_every_steps, episodes=cfg.eval_episodes,
+        max_steps=maze.horizon, csv_path=output_dir / "metrics.csv",
+    )
+    evaluation.register(trainer)
+    return DiCuRLRun(cfg, trainer, train_env, eval_env, curriculum, proposer, diffusion, aim_loss, evaluation, checkpoint_dir)
+
+
+def steps_to_success(history: list[dict[str, float]], threshold: float) -> int | None:
+    """Env steps of the first evaluation whose success rate reaches ``threshold`` (or None).
+
+    Examples:
+        >>> steps_to_success([{"env_steps": 1000, "success_rate": 0.2},
+        ...                   {"env_steps": 2000, "success_rate": 0.3}], 0.3)
+        2000
+    """
+    for row in history:
+        if row["success_rate"] >= threshold - 1e-9:
+            return int(row["env_steps"])
+    return None
+
+
+def summarize(run: DiCuRLRun) -> dict[str, Any]:
+    """The run's ``summary.json`` content: steps to success 0.3 and 1.0, final success, time."""
+    history = run.evaluation.history
+    return {
+        "env": run.cfg.env,
+        "method": run.cfg.method,
+        "seed": run.cfg.seed,
+        "env_steps": run.trainer.collected_frames,
+        "steps_to_success_0.3": steps_to_success(history, 0.3),
+        "steps_to_success_1.0": steps_to_success(history, 1.0),
+        "final_success_rate": history[-1]["success_rate"] if history else None,
+        "wall_clock_s": run.evaluation.wall_clock(),
+        "config": dataclasses.asdict(run.cfg),
+    }
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Turns ``kill`` (SIGTERM) into KeyboardInterrupt so both save a last checkpoint."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def resume_if_possible(run: DiCuRLRun) -> bool:
+    """Loads the newest checkpoint of the run's output dir, if there is one."""
+    if not run.cfg.resume:
+        return False
+    latest = CheckpointRotation(run.checkpoint_dir, keep_last=1).latest()
+    if latest is None:
+        return False
+    run.trainer.load_from_file(latest)
+    logger.info("resumed from %s at %d env steps", latest, run.trainer.collected_frames)
+    return True
+
+
+def train(cfg: DiCuRLConfig) -> dict[str, Any]:
+    """Trains one run to ``cfg.total_steps`` env steps, resuming from its last checkpoint.
+
+    Ctrl-C or ``kill`` saves a checkpoint before exiting; the next call with the same
+    ``output_dir`` continues from it with the replay buffer, curriculum, optimisers and RNG
+    state restored.
+
+    Args:
+        cfg: the run's settings.
+
+    Returns:
+        The summary also written to ``summary.json``.
+
+    Examples:
+        >>> summary = train(DiCuRLConfig(total_steps=2000, output_dir="/tmp/run"))  # doctest: +SKIP
+        >>> summary["final_success_rate"]  # doctest: +SKIP
+    """
+    run = build_run(cfg)
+    resume_if_possible(run)
+    try:
+        with _sigterm_as_interrupt():
+            run.trainer.train()
+    except KeyboardInterrupt:
+        logger.warning("interrupted at %d env steps: saving a checkpoint", run.trainer.collected_frames)
+        run.trainer.save_trainer(force_save=True)
+        raise
+    summary = summarize(run)
+    Path(cfg.output_dir, "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary

@@ -1,0 +1,346 @@
+"""``TrainerHookBase`` hooks that turn a TorchRL ``Trainer`` running SAC into Algorithm 2.
+
+Each hook does one line of the algorithm and owns the optimiser it needs, so the
+``Trainer``'s own optimiser stays SAC's alone:
+
+- :class:`CurriculumHook`: Algorithm 1 + Eq. 12 (train the goal diffusion, refresh the
+  proposer's pool of curriculum goals) every few finished episodes;
+- :class:`AIMHook`: Eq. 4, a few AIM-potential steps every K env steps;
+- :class:`EvaluationHook`: lines 15-21, test rollouts on the env's true desired goal.
+"""
+from __future__ import annotations
+
+import csv
+import logging
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import ReplayBuffer
+from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
+from torchrl.objectives import LossModule
+from torchrl.trainers import Trainer, TrainerHookBase
+
+from torchrl_dicurl.curriculum.proposers import FinalStateGoalProposer, GoalProposer
+from torchrl_dicurl.trainers.trajectories import TrajectoryPool
+
+logger = logging.getLogger(__name__)
+
+
+def _sample_storage(replay_buffer: ReplayBuffer, batch_size: int) -> TensorDictBase:
+    """Uniform transitions straight from storage: no HER relabelling, no reward transform.
+
+    The diffusion loss (Eq. 10) models the states and goals the agent actually visited,
+    so it must see stored achieved goals, not relabelled ones.
+    """
+    storage = replay_buffer.storage
+    index = torch.randint(len(storage), (batch_size,))
+    return storage[index]
+
+
+def _optimise(loss: LossModule, optimizer: torch.optim.Optimizer, batch: TensorDictBase) -> TensorDictBase:
+    losses = loss(batch)
+    total = sum(value for key, value in losses.items() if key.startswith("loss_"))
+    optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    optimizer.step()
+    return losses.detach()
+
+
+class _Periodic:
+    """Fires once every ``every`` units of a growing counter (frames or episodes)."""
+
+    def __init__(self, every: int) -> None:
+        if every <= 0:
+            raise ValueError(f"the period must be positive, got {every}")
+        self.every = every
+        self.last = 0
+
+    def due(self, count: int) -> bool:
+        if count - self.last >= self.every:
+            self.last = count - count % self.every
+            return True
+        return False
+
+
+class CurriculumHook(TrainerHookBase):
+    """Trains the goal diffusion model and refreshes the curriculum (Algorithm 2, lines 10-12).
+
+    Every ``every_episodes`` finished episodes it runs ``iterations`` optimiser steps of
+    :class:`~torchrl_dicurl.objectives.DiffusionGoalLoss` on replay transitions, then asks
+    the proposer for new curriculum goals from the pooled trajectories: the diffusion
+    proposer conditions on every state of the last trajectories and selects with Eq. 12;
+    the s_T proposer (Supp. B) conditions on their final states.
+
+    Args:
+        loss: the diffusion goal loss (its model is shared with ``proposer``).
+        optimizer: optimiser over the diffusion model's parameters only.
+        proposer: the proposer used by the env's ``CurriculumGoalTransform``.
+        replay_buffer: the SAC replay buffer (read only).
+        pool: the trajectory pool fed by :meth:`extend` from collected batches.
+        desired_goal_sampler: ``n -> (n, goal_dim)`` samples of the desired-goal distribution.
+        every_episodes: update period in finished episodes (authors: 25).
+        iterations: optimiser steps per update (authors: 300).
+        batch_size: replay transitions per step (authors: 700).
+        n_desired_goals: desired-goal samples matched in Eq. 12 (authors: 100).
+
+    Examples:
+        >>> hook = CurriculumHook(loss, optimizer, proposer, rb, pool, env.sample_desired_goals)  # doctest: +SKIP
+        >>> hook.register(trainer)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        loss: LossModule,
+        optimizer: torch.optim.Optimizer,
+        proposer: GoalProposer,
+        replay_buffer: ReplayBuffer,
+        pool: TrajectoryPool,
+        desired_goal_sampler: Callable[[int], torch.Tensor],
+        *,
+        every_episodes: int = 25,
+        iterations: int = 300,
+        batch_size: int = 700,
+        n_desired_goals: int = 100,
+    ) -> None:
+        self.loss = loss
+        self.optimizer = optimizer
+        self.proposer = proposer
+        self.replay_buffer = replay_buffer
+        self.pool = pool
+        self.desired_goal_sampler = desired_goal_sampler
+        self.iterations = iterations
+        self.batch_size = batch_size
+        self.n_desired_goals = n_desired_goals
+        self._period = _Periodic(every_episodes)
+        self.updates = 0
+        self.last_metrics: dict[str, float] = {}
+
+    def extend(self, batch: TensorDictBase) -> TensorDictBase:
+        """``batch_process`` op: pools the collected trajectories."""
+        self.pool.extend(batch)
+        return batch
+
+    def __call__(self) -> None:
+        """``post_steps`` op: updates when enough episodes have finished since the last one."""
+        if len(self.replay_buffer) < self.batch_size or not len(self.pool):
+            return
+        if self._period.due(self.pool.episodes_finished):
+            self.update()
+
+    def update(self) -> dict[str, float]:
+        """One curriculum update: ``iterations`` steps of Eq. 11, then a proposer refresh."""
+        start = time.perf_counter()
+        losses = None
+        for _ in range(self.iterations):
+            losses = _optimise(self.loss, self.optimizer, _sample_storage(self.replay_buffer, self.batch_size))
+        self._refresh_proposer()
+        self.updates += 1
+        self.last_metrics = {f"curriculum/{k}": float(v) for k, v in losses.items() if v.numel() == 1}
+        self.last_metrics["curriculum/update_seconds"] = time.perf_counter() - start
+        logger.debug("curriculum update %d: %s", self.updates, self.last_metrics)
+        return self.last_metrics
+
+    def _refresh_proposer(self) -> None:
+        if isinstance(self.proposer, FinalStateGoalProposer):
+            self.proposer.refresh(self.pool.final_states(last=self._period.every))
+            return
+        desired = torch.as_tensor(self.desired_goal_sampler(self.n_desired_goals), dtype=torch.float32)
+        self.proposer.refresh(self.pool.padded_states(), desired)
+
+    def log(self, batch: TensorDictBase) -> dict[str, Any] | None:
+        """``post_steps_log`` op: reports the last update's losses once."""
+        metrics, self.last_metrics = self.last_metrics, {}
+        return metrics or None
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "optimizer": self.optimizer.state_dict(),
+            "proposer": self.proposer.state_dict(),
+            "pool": self.pool.state_dict(),
+            "last": self._period.last,
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.optimizer.load_state_dict(state_dict["optimizer"])
+        self.proposer.load_state_dict(state_dict["proposer"])
+        self.pool.load_state_dict(state_dict["pool"])
+        self._period.last = int(state_dict["last"])
+        self.updates = int(state_dict["updates"])
+
+    def register(self, trainer: Trainer, name: str = "curriculum") -> None:
+        trainer.register_op("batch_process", self.extend)
+        trainer.register_op("post_steps", self)
+        trainer.register_op("post_steps_log", self.log)
+        trainer.register_module(name, self)
+
+
+class AIMHook(TrainerHookBase):
+    """Updates the AIM potential every ``every_steps`` env steps (Algorithm 2, line 14).
+
+    Args:
+        loss: the :class:`~torchrl_dicurl.objectives.AIMLoss`.
+        optimizer: optimiser over the potential's parameters only.
+        replay_buffer: the SAC replay buffer; its samples carry HER-relabelled goals, so the
+            potential learns about goals the agent has reached.
+        every_steps: period in env steps (authors: 1000).
+        iterations: optimiser steps per update (authors: 10).
+        batch_size: transitions per step (authors: 512).
+
+    Examples:
+        >>> AIMHook(aim_loss, optimizer, rb).register(trainer)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        loss: LossModule,
+        optimizer: torch.optim.Optimizer,
+        replay_buffer: ReplayBuffer,
+        *,
+        every_steps: int = 1000,
+        iterations: int = 10,
+        batch_size: int = 512,
+    ) -> None:
+        self.loss = loss
+        self.optimizer = optimizer
+        self.replay_buffer = replay_buffer
+        self.iterations = iterations
+        self.batch_size = batch_size
+        self._period = _Periodic(every_steps)
+        self._trainer: Trainer | None = None
+        self.last_metrics: dict[str, float] = {}
+
+    def __call__(self) -> None:
+        """``post_steps`` op."""
+        if len(self.replay_buffer) < self.batch_size:
+            return
+        if self._period.due(self._trainer.collected_frames):
+            self.update()
+
+    def update(self) -> dict[str, float]:
+        """``iterations`` steps of Eq. 4 on replay samples."""
+        for _ in range(self.iterations):
+            losses = _optimise(self.loss, self.optimizer, self.replay_buffer.sample(self.batch_size))
+        self.last_metrics = {f"aim/{k}": float(v) for k, v in losses.items() if v.numel() == 1}
+        return self.last_metrics
+
+    def log(self, batch: TensorDictBase) -> dict[str, Any] | None:
+        """``post_steps_log`` op: reports the last update's losses once."""
+        metrics, self.last_metrics = self.last_metrics, {}
+        return metrics or None
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"optimizer": self.optimizer.state_dict(), "last": self._period.last}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.optimizer.load_state_dict(state_dict["optimizer"])
+        self._period.last = int(state_dict["last"])
+
+    def register(self, trainer: Trainer, name: str = "aim") -> None:
+        self._trainer = trainer
+        trainer.register_op("post_steps", self)
+        trainer.register_op("post_steps_log", self.log)
+        trainer.register_module(name, self)
+
+
+class EvaluationHook(TrainerHookBase):
+    """Test rollouts on the env's true desired goal with deterministic actions (lines 15-21).
+
+    The evaluation env has no curriculum transform (or one that is disabled), so the policy
+    is conditioned on the task's own desired goal. An episode succeeds when the agent gets
+    within the success radius at any step (``is_success``).
+
+    Args:
+        env: the evaluation env.
+        policy: the SAC actor.
+        every_steps: period in env steps (authors: 1000).
+        episodes: rollouts per evaluation (authors: 10).
+        max_steps: rollout length (the maze horizon).
+        csv_path: if given, every evaluation appends a row to this CSV file.
+
+    Examples:
+        >>> EvaluationHook(eval_env, actor, max_steps=100).register(trainer)  # doctest: +SKIP
+    """
+
+    FIELDS = ("env_steps", "success_rate", "mean_final_distance", "wall_clock_s")
+
+    def __init__(
+        self,
+        env: EnvBase,
+        policy: Callable[[TensorDictBase], TensorDictBase],
+        *,
+        every_steps: int = 1000,
+        episodes: int = 10,
+        max_steps: int = 100,
+        csv_path: str | Path | None = None,
+        success_key: str = "is_success",
+    ) -> None:
+        self.env = env
+        self.policy = policy
+        self.episodes = episodes
+        self.max_steps = max_steps
+        self.csv_path = Path(csv_path) if csv_path is not None else None
+        self.success_key = success_key
+        self._period = _Periodic(every_steps)
+        self._trainer: Trainer | None = None
+        self.history: list[dict[str, float]] = []
+        self.wall_clock_offset = 0.0
+        self._start = time.perf_counter()
+
+    @torch.no_grad()
+    def evaluate(self) -> dict[str, float]:
+        """Runs ``episodes`` deterministic rollouts and returns success rate and distance."""
+        successes, distances = [], []
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            for _ in range(self.episodes):
+                rollout = self.env.rollout(self.max_steps, self.policy, break_when_any_done=True)
+                successes.append(rollout["next", self.success_key].any().item())
+                final = rollout[-1]["next"]
+                distances.append((final["achieved_goal"] - final["desired_goal"]).norm().item())
+        return {
+            "success_rate": sum(successes) / len(successes),
+            "mean_final_distance": sum(distances) / len(distances),
+        }
+
+    def wall_clock(self) -> float:
+        """Seconds of training so far, including time before a resume."""
+        return self.wall_clock_offset + time.perf_counter() - self._start
+
+    def __call__(self, batch: TensorDictBase | None = None) -> dict[str, Any] | None:
+        """``post_steps_log`` op: evaluates when due and returns metrics to log."""
+        frames = self._trainer.collected_frames
+        if not self._period.due(frames):
+            return None
+        row = {"env_steps": frames, **self.evaluate(), "wall_clock_s": self.wall_clock()}
+        self.history.append(row)
+        self._append_csv(row)
+        logger.info("eval at %d steps: success %.2f", frames, row["success_rate"])
+        return {"eval/success_rate": row["success_rate"], "eval/mean_final_distance": row["mean_final_distance"], "log_pbar": True}
+
+    def _append_csv(self, row: dict[str, float]) -> None:
+        if self.csv_path is None:
+            return
+        new_file = not self.csv_path.exists()
+        with self.csv_path.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.FIELDS)
+            if new_file:
+                writer.writeheader()
+            writer.writerow(row)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"history": list(self.history), "last": self._period.last, "wall_clock": self.wall_clock()}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.history = list(state_dict["history"])
+        self._period.last = int(state_dict["last"])
+        self.wall_clock_offset = float(state_dict["wall_clock"])
+        self._start = time.perf_counter()
+
+    def register(self, trainer: Trainer, name: str = "evaluation") -> None:
+        self._trainer = trainer
+        trainer.register_op("post_steps_log", self)
+        trainer.register_module(name, self)

@@ -1,0 +1,118 @@
+"""A pool of the most recent complete trajectories, fed from collector batches.
+
+DiCuRL's proposer conditions the diffusion model on the states of the last 700
+trajectories (one candidate per trajectory in Eq. 12), and the s_T strategy on their final
+states. The replay buffer holds the same data, but not grouped by episode; this pool keeps
+the grouping as episodes finish, so a curriculum update needs no search through storage.
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+
+
+class TrajectoryPool:
+    """Keeps the states of the last ``capacity`` finished episodes.
+
+    Feed it every collected batch (``[T]`` for one env or ``[n_envs, T]`` for a batched
+    env, time last) with :meth:`extend`; episodes that span batches are stitched together.
+
+    Args:
+        capacity: number of finished episodes kept (authors: 700).
+        state_key: key of the state the diffusion model is conditioned on.
+        done_key: key of the end-of-episode flag.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> pool = TrajectoryPool(capacity=2)
+        >>> done = torch.tensor([False, True, False, True]).unsqueeze(-1)
+        >>> batch = TensorDict(
+        ...     {"observation": torch.arange(4.0).unsqueeze(-1), "next": {"done": done}},
+        ...     batch_size=[4],
+        ... )
+        >>> pool.extend(batch)
+        >>> pool.padded_states().shape
+        torch.Size([2, 2, 1])
+        >>> pool.final_states().squeeze(-1)
+        tensor([1., 3.])
+    """
+
+    def __init__(
+        self,
+        capacity: int = 700,
+        *,
+        state_key: NestedKey = "observation",
+        done_key: NestedKey = ("next", "done"),
+    ) -> None:
+        if capacity <= 0:
+            raise ValueError(f"capacity must be positive, got {capacity}")
+        self.capacity = capacity
+        self.state_key = state_key
+        self.done_key = done_key
+        self.episodes: deque[torch.Tensor] = deque(maxlen=capacity)
+        self.episodes_finished = 0
+        self._open: dict[int, list[torch.Tensor]] = {}
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def extend(self, batch: TensorDictBase) -> None:
+        """Adds the states of a collected batch and closes the episodes that ended in it."""
+        for key in (self.state_key, self.done_key):
+            if key not in batch.keys(include_nested=True):
+                raise KeyError(f"TrajectoryPool needs {key!r} in the collected batch")
+        if batch.ndim == 1:
+            batch = batch.unsqueeze(0)
+        states = batch.get(self.state_key).detach().cpu()
+        done = batch.get(self.done_key).reshape(*batch.batch_size).cpu()
+        for env_index in range(batch.batch_size[0]):
+            self._extend_env(env_index, states[env_index], done[env_index])
+
+    def _extend_env(self, env_index: int, states: torch.Tensor, done: torch.Tensor) -> None:
+        start = 0
+        for end in (done.nonzero().flatten() + 1).tolist():
+            pieces = self._open.pop(env_index, []) + [states[start:end]]
+            self.episodes.append(torch.cat(pieces))
+            self.episodes_finished += 1
+            start = end
+        if start < len(states):
+            self._open.setdefault(env_index, []).append(states[start:])
+
+    def padded_states(self) -> torch.Tensor:
+        """States of the pooled episodes as ``(M, T_max, state_dim)``.
+
+        Shorter episodes (those that ended on success) are padded by repeating their
+        last state, which keeps every candidate the same size for Eq. 12.
+        """
+        if not self.episodes:
+            raise RuntimeError("TrajectoryPool is empty: no episode has finished yet")
+        horizon = max(len(ep) for ep in self.episodes)
+        padded = [
+            torch.cat([ep, ep[-1:].expand(horizon - len(ep), *ep.shape[1:])])
+            for ep in self.episodes
+        ]
+        return torch.stack(padded)
+
+    def final_states(self, last: int | None = None) -> torch.Tensor:
+        """Final states ``s_T`` of the pooled (or the ``last`` few) episodes, ``(M, state_dim)``."""
+        if not self.episodes:
+            raise RuntimeError("TrajectoryPool is empty: no episode has finished yet")
+        episodes = list(self.episodes)[-last:] if last else self.episodes
+        return torch.stack([ep[-1] for ep in episodes])
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "episodes": list(self.episodes),
+            "episodes_finished": self.episodes_finished,
+            "open": {k: torch.cat(v) for k, v in self._open.items()},
+        }
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.episodes = deque(state_dict["episodes"], maxlen=self.capacity)
+        self.episodes_finished = int(state_dict["episodes_finished"])
+        self._open = {int(k): [v] for k, v in state_dict["open"].items()}
