@@ -1,0 +1,204 @@
+"""Tests of the AIM potential, the AIM loss (paper Eq. 4) and the replay-buffer reward."""
+from __future__ import annotations
+
+import doctest
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+import torchrl_dicurl.modules.aim as potential_module
+import torchrl_dicurl.objectives.aim as loss_module
+import torchrl_dicurl.transforms.aim_reward as transform_module
+from torchrl_dicurl.modules import AIMPotential
+from torchrl_dicurl.objectives import AIMLoss
+from torchrl_dicurl.transforms import AIMRewardTransform
+
+GOAL_DIM = 2
+START, GOAL = torch.tensor([0.0, 0.0]), torch.tensor([2.0, 1.0])
+STEP = 0.1
+
+
+@pytest.fixture(autouse=True, scope="module")
+def single_thread():
+    """Small tensors run faster on one thread; on a busy 2-core machine, much faster."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def transitions(n: int) -> TensorDict:
+    """Transitions of an agent moving towards GOAL along the segment START -> GOAL."""
+    direction = (GOAL - START) / (GOAL - START).norm()
+    travelled = torch.rand(n, 1) * ((GOAL - START).norm() - STEP)
+    achieved = START + travelled * direction + 0.05 * torch.randn(n, GOAL_DIM)
+    return TensorDict(
+        {
+            "achieved_goal": achieved,
+            "desired_goal": GOAL.expand(n, GOAL_DIM),
+            "next": {
+                "achieved_goal": achieved + STEP * direction,
+                "reward": torch.zeros(n, 1),
+            },
+        },
+        [n],
+    )
+
+
+def make_loss(**kwargs) -> AIMLoss:
+    torch.manual_seed(0)
+    return AIMLoss(AIMPotential(GOAL_DIM), **kwargs)
+
+
+@pytest.mark.parametrize("module", [potential_module, loss_module, transform_module])
+def test_docstring_examples_run(module):
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0
+
+
+def test_potential_is_the_ensemble_mean():
+    potential = AIMPotential(GOAL_DIM, ensemble_size=5)
+    ag, g = torch.randn(7, GOAL_DIM), torch.randn(7, GOAL_DIM)
+    members = potential.forward_ensemble(ag, g)
+    assert members.shape == (5, 7, 1)
+    assert members.std(0).mean() > 0  # independent members
+    torch.testing.assert_close(potential(ag, g), members.mean(0))
+    torch.testing.assert_close(potential(ag, g[0]), potential(ag, g[0].expand(7, GOAL_DIM)))
+    with pytest.raises(ValueError, match="goal_dim=2"):
+        potential(torch.randn(7, 3), g)
+
+
+def test_loss_is_eq4_in_the_authors_form():
+    loss_fn = make_loss(lambda_=25.0, goal_noise_std=0.0, smoothness_margin=0.1)
+    batch = transitions(64)
+    f = loss_fn.potential
+    ag, ag_next, g = batch["achieved_goal"], batch["next", "achieved_goal"], batch["desired_goal"]
+    penalty = ((f(ag_next, g) - f(ag, g)).abs() - 0.1).clamp_min(0).pow(2).mean()
+    expected = f(ag_next, g).mean() - f(g, g).mean() + 25.0 * penalty
+    out = loss_fn(batch)
+    torch.testing.assert_close(out["loss_aim"], expected)
+    torch.testing.assert_close(out["smoothness_penalty"], penalty.detach())
+    assert all(not value.requires_grad for key, value in out.items() if key != "loss_aim")
+
+
+def test_reward_normalisation_buffers_update():
+    loss_fn = make_loss()
+    assert loss_fn.reward_mean.item() == 0.0 and loss_fn.reward_std.item() == 1.0
+    batch = transitions(128)
+    loss_fn(batch)
+    with torch.no_grad():
+        f_next = loss_fn.potential(batch["next", "achieved_goal"], batch["desired_goal"])
+    torch.testing.assert_close(loss_fn.reward_mean, f_next.mean())
+    torch.testing.assert_close(loss_fn.reward_std, f_next.std(correction=0))
+    assert not loss_fn.reward_mean.requires_grad
+    expected = (f_next - f_next.mean()) / (2 * f_next.std(correction=0))
+    reward = loss_fn.reward(batch["next", "achieved_goal"], batch["desired_goal"])
+    torch.testing.assert_close(reward, expected)
+    assert reward.shape == (128, 1)
+    # statistics are frozen in eval mode
+    loss_fn.eval()
+    mean_before = loss_fn.reward_mean.clone()
+    loss_fn(transitions(128))
+    torch.testing.assert_close(loss_fn.reward_mean, mean_before)
+    assert "reward_mean" in loss_fn.state_dict()
+
+
+def test_gradients_only_into_the_potential():
+    loss_fn = make_loss()
+    # the loss trains the potential
+    loss_fn(transitions(32))["loss_aim"].backward()
+    grads = [p.grad for p in loss_fn.potential.parameters()]
+    assert all(g is not None for g in grads) and sum(g.abs().sum() for g in grads) > 0
+    loss_fn.potential.zero_grad(set_to_none=True)
+    # the reward is differentiable in its inputs only
+    achieved = torch.randn(32, GOAL_DIM, requires_grad=True)
+    loss_fn.reward(achieved, GOAL.expand(32, GOAL_DIM)).sum().backward()
+    assert achieved.grad is not None and achieved.grad.abs().sum() > 0
+    assert all(p.grad is None for p in loss_fn.potential.parameters())
+
+
+def test_trained_potential_increases_towards_the_goal():
+    loss_fn = make_loss()
+    optimizer = torch.optim.Adam(loss_fn.potential.parameters(), lr=1e-3)
+    for _ in range(300):
+        out = loss_fn(transitions(128))
+        optimizer.zero_grad()
+        out["loss_aim"].backward()
+        optimizer.step()
+    along_chain = START + torch.linspace(0, 1, 11)[:, None] * (GOAL - START)
+    with torch.no_grad():
+        f = loss_fn.potential(along_chain, GOAL).squeeze(-1)
+    increments = f[1:] - f[:-1]
+    assert (increments > 0).all(), f"potential along the chain: {f.tolist()}"
+    assert f[-1] - f[0] > 1.0
+    assert out["wasserstein_estimate"] > 1.0
+    # the normalised reward ranks states the same way
+    reward = loss_fn.reward(along_chain, GOAL).squeeze(-1)
+    assert (reward[1:] > reward[:-1]).all()
+
+
+def test_set_keys():
+    loss_fn = make_loss()
+    loss_fn.set_keys(achieved_goal="ag", next_achieved_goal=("next", "ag"), goal="g")
+    batch = transitions(16)
+    renamed = TensorDict(
+        {"ag": batch["achieved_goal"], "g": batch["desired_goal"],
+         "next": {"ag": batch["next", "achieved_goal"]}},
+        [16],
+    )
+    assert torch.isfinite(loss_fn(renamed)["loss_aim"])
+    with pytest.raises(ValueError, match="'g'"):
+        loss_fn(renamed.exclude("g"))
+
+
+# ---------------------------------------------------------------- transform
+def make_buffer(loss_fn: AIMLoss) -> ReplayBuffer:
+    rb = ReplayBuffer(storage=LazyTensorStorage(200), batch_size=32)
+    rb.append_transform(AIMRewardTransform(loss_fn))
+    rb.extend(transitions(100))
+    return rb
+
+
+def test_transform_rewrites_reward_with_the_current_potential():
+    loss_fn = make_loss()
+    loss_fn(transitions(128))  # set mu, sigma
+    rb = make_buffer(loss_fn)
+    batch = rb.sample()
+    expected = loss_fn.reward(batch["next", "achieved_goal"], batch["desired_goal"])
+    assert batch["next", "reward"].shape == (32, 1)
+    assert not batch["next", "reward"].requires_grad
+    torch.testing.assert_close(batch["next", "reward"], expected)
+    assert batch["next", "reward"].abs().sum() > 0
+    # the storage keeps what was collected
+    assert rb.storage[:]["next", "reward"].abs().sum() == 0
+
+    # after an AIM update the same transitions get a different reward
+    optimizer = torch.optim.Adam(loss_fn.potential.parameters(), lr=1e-2)
+    out = loss_fn(transitions(128))
+    optimizer.zero_grad()
+    out["loss_aim"].backward()
+    optimizer.step()
+    index = torch.arange(32)
+    stored = rb.storage[index]
+    before = expected
+    after_expected = loss_fn.reward(batch["next", "achieved_goal"], batch["desired_goal"])
+    assert not torch.allclose(before, after_expected)
+    resampled = rb[index]  # indexing a replay buffer also applies its transforms
+    torch.testing.assert_close(
+        resampled["next", "reward"],
+        loss_fn.reward(stored["next", "achieved_goal"], stored["desired_goal"]),
+    )
+
+
+def test_transform_keeps_reward_shape_and_reports_missing_keys():
+    loss_fn = make_loss()
+    transform = AIMRewardTransform(loss_fn)
+    batch = transitions(8)
+    batch["next", "reward"] = torch.zeros(8)
+    assert transform(batch)["next", "reward"].shape == (8,)
+    with pytest.raises(KeyError, match="desired_goal"):
+        transform(transitions(8).exclude("desired_goal"))
+    with pytest.raises(ValueError):
+        AIMRewardTransform(loss_fn, in_keys=("a",))

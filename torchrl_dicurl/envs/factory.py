@@ -1,0 +1,70 @@
+"""TorchRL factory for the point mazes."""
+from __future__ import annotations
+
+import torch
+from torchrl.data import Unbounded
+from torchrl.envs import Compose, DoubleToFloat, StepCounter, TransformedEnv, default_info_dict_reader
+from torchrl.envs.libs.gym import GymEnv
+
+from torchrl_dicurl.envs.layouts import get_maze
+from torchrl_dicurl.envs.registration import register_envs
+
+__all__ = ["make_env"]
+
+
+def make_env(
+    name: str = "PointUMaze",
+    *,
+    seed: int | None = None,
+    device: str | torch.device = "cpu",
+    **env_kwargs,
+) -> TransformedEnv:
+    """Build a point maze as a TorchRL environment.
+
+    A :class:`~torchrl.envs.libs.gym.GymEnv` over the registered gymnasium id (so the
+    horizon's ``TimeLimit`` applies), with ``is_success`` read from the info dict into
+    the tensordict (a bool of shape ``()`` per env), all float64 entries cast to
+    float32 (:class:`~torchrl.envs.DoubleToFloat`) and a
+    :class:`~torchrl.envs.StepCounter`. Keys: ``observation``, ``achieved_goal``,
+    ``desired_goal``, ``is_success``, ``step_count`` (and the usual ``reward`` /
+    ``done`` / ``terminated`` / ``truncated``). Picklable as a factory, so
+    ``ParallelEnv(n, lambda: make_env(...))`` works.
+
+    Args:
+        name (str, optional): ``"PointUMaze"``, ``"PointNMaze"``, ``"PointSpiralMaze"``
+            or their ``-v0`` ids. Defaults to ``"PointUMaze"``.
+
+    Keyword Args:
+        seed (int, optional): seed the env (``env.set_seed``).
+        device (str or torch.device, optional): device of the tensordicts. Defaults
+            to ``"cpu"``.
+        **env_kwargs: passed to :class:`~torchrl_dicurl.envs.PointMazeEnv` through
+            ``gym.make`` (``reward_type``, ``terminate_on_success``,
+            ``desired_goal_noise``, ``allow_infeasible_goals``, ``render_mode``, ...).
+
+    Returns:
+        The :class:`~torchrl.envs.TransformedEnv`.
+
+    Raises:
+        ValueError: unknown maze name (the message lists the known ones).
+
+    Examples:
+        >>> from torchrl.envs.utils import check_env_specs
+        >>> env = make_env("PointUMaze", seed=0)
+        >>> check_env_specs(env)
+        >>> td = env.rollout(3)
+        >>> td["next", "achieved_goal"].dtype, td["next", "is_success"].shape
+        (torch.float32, torch.Size([3]))
+        >>> td = env.reset(options={"goal": [8.0, 0.0]})
+        >>> td["desired_goal"]
+        tensor([8., 0.])
+    """
+    maze = get_maze(name)
+    register_envs()  # a fresh worker process may not have imported the package
+    base = GymEnv(maze.env_id, device=device, **env_kwargs)
+    reader = default_info_dict_reader(["is_success"], spec=[Unbounded(shape=(), dtype=torch.bool, device=device)])
+    base.set_info_dict_reader(reader)
+    env = TransformedEnv(base, Compose(DoubleToFloat(), StepCounter()))
+    if seed is not None:
+        env.set_seed(seed)
+    return env
