@@ -1,0 +1,7 @@
+"""Transforms: the curriculum goal on the env side, the AIM reward on the replay side."""
+from __future__ import annotations
+
+from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
+from torchrl_dicurl.transforms.curriculum import CurriculumGoalTransform, sparse_goal_reward
+
+__all__ = ["AIMRewardTransform", "CurriculumGoalTransform", "sparse_goal_reward"]

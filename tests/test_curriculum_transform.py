@@ -1,0 +1,360 @@
+"""CurriculumGoalTransform on single, batched (serial / parallel, on top / inside) envs."""
+from __future__ import annotations
+
+from collections import deque
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs import Compose, EnvBase, ParallelEnv, SerialEnv, StepCounter, TransformedEnv
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_dicurl.curriculum import FinalStateGoalProposer, GoalProposer, PassThroughGoalProposer
+from torchrl_dicurl.modules.diffusion import GoalDenoiser, GoalDiffusion
+from torchrl_dicurl.transforms import CurriculumGoalTransform
+
+ENV_GOAL = (3.0, 3.0)
+FAR = (-4.0, 4.0)
+
+
+class TinyGoalEnv(EnvBase):
+    """A 2-D point, ``pos += 0.5 * action`` from the origin, with its own fixed goal.
+
+    Like the mazes it rewards ``-(d > 0.5)`` and terminates on *its own* goal; unlike them
+    it has no ``is_success`` key, so the transform must add one.
+    """
+
+    def __init__(self, goal: tuple[float, float] = ENV_GOAL) -> None:
+        super().__init__(batch_size=torch.Size([]))
+        self.goal = torch.tensor(goal)
+        self.pos = torch.zeros(2)
+        box = {"low": -5.0, "high": 5.0, "shape": (2,)}
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(2,)), achieved_goal=Bounded(**box), desired_goal=Bounded(**box)
+        )
+        self.action_spec = Bounded(low=-1.0, high=1.0, shape=(2,))
+        self.reward_spec = Unbounded(shape=(1,))
+
+    def _obs(self) -> dict:
+        return {"observation": self.pos.clone(), "achieved_goal": self.pos.clone(), "desired_goal": self.goal.clone()}
+
+    def _reset(self, tensordict):
+        self.pos = torch.zeros(2)
+        return TensorDict(self._obs(), batch_size=[])
+
+    def _step(self, tensordict):
+        self.pos = (self.pos + 0.5 * tensordict["action"]).clamp(-5.0, 5.0)
+        success = ((self.pos - self.goal).norm() <= 0.5).reshape(1)
+        out = TensorDict(self._obs(), batch_size=[])
+        out.update({"reward": torch.where(success, 0.0, -1.0), "terminated": success, "done": success.clone()})
+        return out
+
+    def _set_seed(self, seed):
+        return seed
+
+
+class QueueProposer(GoalProposer):
+    """Hands out the given goals in order and records the task goals it was asked about."""
+
+    def __init__(self, goals) -> None:
+        super().__init__()
+        self.goals = deque(torch.as_tensor(goals, dtype=torch.float32))
+        self.calls: list[torch.Tensor] = []
+
+    def propose(self, task_goal):
+        self.calls.append(task_goal.clone())
+        return torch.stack([self.goals.popleft() for _ in range(len(task_goal))])
+
+
+class FixedProposer(GoalProposer):
+    def __init__(self, goal) -> None:
+        super().__init__()
+        self.goal = torch.tensor(goal)
+
+    def propose(self, task_goal):
+        return self.goal.expand_as(task_goal).clone()
+
+
+def make_curriculum_env(proposer: GoalProposer, **kwargs) -> TransformedEnv:
+    """Module-level so that ParallelEnv workers can build it."""
+    return TransformedEnv(TinyGoalEnv(), CurriculumGoalTransform(proposer, **kwargs))
+
+
+def constant_policy(action):
+    action = torch.tensor(action)
+
+    def policy(td):
+        return td.set("action", action.expand(*td.batch_size, 2).clone())
+
+    return policy
+
+
+def make_maze(**kwargs):
+    from torchrl_dicurl.envs import make_env
+
+    return make_env("PointUMaze", seed=0, **kwargs)
+
+
+# ----------------------------------------------------------------------------- single env
+@pytest.mark.parametrize("base", ["tiny", "maze"])
+def test_check_env_specs_single(base):
+    # a curriculum goal inside the env's desired-goal box (the mazes': [-2, 10]^2)
+    goal = FAR if base == "tiny" else (8.0, 0.0)
+    transform = CurriculumGoalTransform(FixedProposer(goal))
+    env = TransformedEnv(TinyGoalEnv(), transform) if base == "tiny" else make_maze().append_transform(transform)
+    check_env_specs(env)
+    assert env.observation_spec["task_goal"] == env.observation_spec["desired_goal"]
+    assert "desired_goal" in env.full_state_spec.keys()
+    assert "is_success" in env.observation_spec.keys()
+
+
+def test_reset_writes_curriculum_goal_and_task_goal():
+    proposer = QueueProposer([[1.0, -1.0]])
+    td = make_curriculum_env(proposer).reset()
+    torch.testing.assert_close(td["desired_goal"], torch.tensor([1.0, -1.0]))
+    torch.testing.assert_close(td["task_goal"], torch.tensor(ENV_GOAL))
+    assert len(proposer.calls) == 1
+    torch.testing.assert_close(proposer.calls[0], torch.tensor([ENV_GOAL]))  # (n, d) task goals
+    assert td["is_success"].shape == (1,) and not td["is_success"].any()
+
+
+def test_rollout_keeps_curriculum_goal_and_recomputes_reward():
+    env = make_curriculum_env(FixedProposer(FAR))
+    td = env.rollout(6, constant_policy([1.0, 1.0]), break_when_any_done=False)
+    # the agent walks onto the env's own goal (3, 3) at step 6 -- not the curriculum goal
+    assert (td["next", "achieved_goal"][-1] == torch.tensor(ENV_GOAL)).all()
+    torch.testing.assert_close(td["next", "desired_goal"], torch.tensor(FAR).expand(6, 2))
+    torch.testing.assert_close(td["next", "task_goal"], torch.tensor(ENV_GOAL).expand(6, 2))
+    assert (td["next", "reward"] == -1.0).all()
+    assert not td["next", "is_success"].any()
+    assert not td["next", "terminated"].any() and not td["next", "done"].any()  # env's own end overridden
+
+
+def test_success_and_termination_on_curriculum_goal():
+    env = make_curriculum_env(FixedProposer([1.0, 0.0]))
+    td = env.rollout(10, constant_policy([1.0, 0.0]))
+    # steps to x = 0.5 (within 0.5 of the goal): success and the episode ends there
+    assert td.shape == (1,)
+    assert td["next", "reward"].item() == 0.0
+    assert td["next", "is_success"].all() and td["next", "terminated"].all() and td["next", "done"].all()
+
+
+def test_no_termination_when_disabled_by_flag():
+    env = make_curriculum_env(FixedProposer([0.0, 0.0]), terminate_on_success=False)
+    td = env.rollout(4, constant_policy([0.0, 0.0]))
+    assert td.shape == (4,)
+    assert td["next", "is_success"].all() and (td["next", "reward"] == 0).all()
+    assert not td["next", "terminated"].any() and not td["next", "done"].any()
+
+
+def test_custom_reward_fn():
+    def dense(ag, g):
+        return -(ag - g).norm(dim=-1, keepdim=True)
+
+    env = make_curriculum_env(FixedProposer(FAR), reward_fn=dense)
+    td = env.rollout(3, constant_policy([1.0, 0.0]))
+    expected = -(td["next", "achieved_goal"] - torch.tensor(FAR)).norm(dim=-1, keepdim=True)
+    torch.testing.assert_close(td["next", "reward"], expected)
+
+
+def test_compose_with_step_counter_truncation():
+    env = TransformedEnv(TinyGoalEnv(), Compose(StepCounter(max_steps=3), CurriculumGoalTransform(FixedProposer(FAR))))
+    check_env_specs(env)
+    td = env.rollout(10, constant_policy([0.0, 0.0]))
+    assert td.shape == (3,)
+    assert td["next", "truncated"][-1].all() and td["next", "done"][-1].all()
+    assert not td["next", "terminated"].any()
+
+
+def test_disabled_leaves_env_goal_and_reward():
+    proposer = QueueProposer([])
+    # a reward and radius unlike the env's, so that applying them would show
+    transform = CurriculumGoalTransform(proposer, reward_fn=lambda ag, g: ag[..., :1] + 5, distance_threshold=0.1)
+    env = TransformedEnv(TinyGoalEnv(goal=(0.7, 0.0)), transform)
+    plain = TinyGoalEnv(goal=(0.7, 0.0))
+    with transform.disabled():
+        assert not transform.enabled
+        td = env.rollout(5, constant_policy([1.0, 0.0]))
+    assert transform.enabled
+    ref = plain.rollout(5, constant_policy([1.0, 0.0]))
+    assert proposer.calls == []
+    assert td.shape == ref.shape == (1,)  # the env's own termination
+    for key in ["desired_goal", ("next", "desired_goal"), ("next", "reward"), ("next", "done"), ("next", "terminated")]:
+        torch.testing.assert_close(td[key], ref[key])
+    torch.testing.assert_close(td["task_goal"], td["desired_goal"])
+    torch.testing.assert_close(td["next", "task_goal"], td["next", "desired_goal"])
+    # the env has no success key: it is computed against the env's goal, with the transform's radius
+    assert td["next", "is_success"].tolist() == [[False]]
+
+
+def test_disabled_on_maze_matches_plain_maze():
+    transform = CurriculumGoalTransform(FixedProposer([0.0, 0.0]), reward_fn=lambda ag, g: ag[..., :1] + 5)
+    env = make_maze().append_transform(transform)
+    torch.manual_seed(0)
+    actions = torch.rand(8, 2) * 2 - 1
+
+    def policy_from(actions):
+        it = iter(actions)
+        return lambda td: td.set("action", next(it))
+
+    with transform.disabled():
+        env.set_seed(0)
+        td = env.rollout(8, policy_from(actions), break_when_any_done=False)
+    plain = make_maze()
+    plain.set_seed(0)
+    ref = plain.rollout(8, policy_from(actions), break_when_any_done=False)
+    for key in [("next", "desired_goal"), ("next", "reward"), ("next", "is_success"), ("next", "done")]:
+        torch.testing.assert_close(td[key], ref[key])
+    # enabled: a curriculum goal at the maze start is reached at once, in the env's dtype/shape
+    td = env.reset()
+    assert td["is_success"].shape == () and td["is_success"].dtype == torch.bool and td["is_success"]
+    td = env.step(td.set("action", torch.zeros(2)))
+    assert td["next", "terminated"].all() and td["next", "is_success"]
+    assert td["next", "reward"].item() == pytest.approx(td["next", "achieved_goal"][0].item() + 5)
+
+
+# ----------------------------------------------------------------------------- batched envs
+GOALS = [[1.0, 1.0], [2.0, 2.0], [-1.0, -2.0], [4.0, -4.0], [0.0, 3.0]]
+
+
+def make_batched(where: str, proposer: GoalProposer) -> EnvBase:
+    if where == "on_top":
+        return TransformedEnv(SerialEnv(3, TinyGoalEnv), CurriculumGoalTransform(proposer))
+    return SerialEnv(3, lambda: make_curriculum_env(proposer))
+
+
+@pytest.mark.parametrize("where", ["on_top", "inside"])
+def test_serial_env_specs_and_partial_reset(where):
+    check_env_specs(make_batched(where, PassThroughGoalProposer()))
+    proposer = QueueProposer(GOALS)
+    env = make_batched(where, proposer)
+    td = env.reset()
+    torch.testing.assert_close(td["desired_goal"], torch.tensor(GOALS[:3]))
+    td["_reset"] = torch.tensor([[False], [True], [False]])
+    td = env.reset(td)
+    torch.testing.assert_close(td["desired_goal"], torch.tensor([GOALS[0], GOALS[3], GOALS[2]]))
+    torch.testing.assert_close(td["task_goal"], torch.tensor(ENV_GOAL).expand(3, 2))
+    # the proposer was asked only about the env being reset
+    assert [len(c) for c in proposer.calls][-1] == 1
+
+
+def test_auto_reset_in_batched_env_only_renews_finished_env():
+    # env 0's curriculum goal is at the start: it succeeds at step 1 and auto-resets
+    proposer = QueueProposer([[0.0, 0.0], FAR, GOALS[4]])
+    env = TransformedEnv(SerialEnv(2, TinyGoalEnv), CurriculumGoalTransform(proposer))
+    td = env.reset()
+    td, td_next = env.step_and_maybe_reset(constant_policy([0.0, 0.0])(td))
+    assert td["next", "done"].squeeze(-1).tolist() == [True, False]
+    torch.testing.assert_close(td["next", "desired_goal"], torch.tensor([[0.0, 0.0], FAR]))
+    torch.testing.assert_close(td_next["desired_goal"], torch.tensor([GOALS[4], FAR]))
+    assert [len(c) for c in proposer.calls] == [2, 1]
+
+
+def test_parallel_env_on_top_partial_and_auto_reset():
+    proposer = QueueProposer([[0.0, 0.0], FAR, GOALS[4], GOALS[3]])
+    env = TransformedEnv(ParallelEnv(2, TinyGoalEnv), CurriculumGoalTransform(proposer))
+    try:
+        td = env.reset()
+        torch.testing.assert_close(td["desired_goal"], torch.tensor([[0.0, 0.0], FAR]))
+        # env 0 reaches its curriculum goal at once: the collector path renews env 0 only
+        td, td_next = env.step_and_maybe_reset(constant_policy([0.0, 0.0])(td))
+        assert td["next", "done"].squeeze(-1).tolist() == [True, False]
+        torch.testing.assert_close(td_next["desired_goal"], torch.tensor([GOALS[4], FAR]))
+        td_next["_reset"] = torch.tensor([[False], [True]])
+        td_next = env.reset(td_next)
+        torch.testing.assert_close(td_next["desired_goal"], torch.tensor([GOALS[4], GOALS[3]]))
+        assert [len(c) for c in proposer.calls] == [2, 1, 1]
+        env.transform.proposer = PassThroughGoalProposer()
+        check_env_specs(env)
+    finally:
+        env.close()
+
+
+def test_parallel_env_workers_see_refreshed_pool():
+    torch.manual_seed(0)
+    diffusion = GoalDiffusion(GoalDenoiser(goal_dim=2, state_dim=2, hidden_dim=8), n_steps=3)
+    proposer = FinalStateGoalProposer(diffusion, goal_low=-5.0, goal_high=5.0, noise_std=0.0)
+    proposer.share_memory()
+    # a list of kwargs: ParallelEnv deep-copies a single dict, which would unshare the pool
+    env = ParallelEnv(2, make_curriculum_env, create_env_kwargs=[{"proposer": proposer}] * 2)
+    try:
+        env.set_seed(0)
+        check_env_specs(env)
+        td = env.reset()
+        torch.testing.assert_close(td["desired_goal"], torch.tensor(ENV_GOAL).expand(2, 2))  # empty pool
+        proposer.refresh(torch.randn(3, 2))  # training side, main process
+        td = env.reset()
+        goals = td["desired_goal"]
+        assert ((goals[:, None] == proposer.pool[None]).all(-1).any(-1)).all()
+        rollout = env.rollout(3, constant_policy([0.0, 0.0]), break_when_any_done=False)
+        # each step carries its curriculum goal into next (an env may succeed and renew it)
+        torch.testing.assert_close(rollout["next", "desired_goal"], rollout["desired_goal"])
+        assert ((rollout["desired_goal"][..., None, :] == proposer.pool).all(-1).any(-1)).all()
+        # partial reset: only worker 1 draws a new goal, worker 0 keeps its own
+        proposer.set_pool(torch.tensor([[-3.0, -3.0]]))
+        td = rollout[:, -1]["next"].clone()
+        kept = td["desired_goal"][0].clone()
+        td["_reset"] = torch.tensor([[False], [True]])
+        td = env.reset(td)
+        torch.testing.assert_close(td["desired_goal"][0], kept)
+        torch.testing.assert_close(td["desired_goal"][1], torch.tensor([-3.0, -3.0]))
+    finally:
+        env.close()
+
+
+# ----------------------------------------------------------------------------- errors
+class BadProposer(GoalProposer):
+    def __init__(self, out) -> None:
+        super().__init__()
+        self.out = out
+
+    def propose(self, task_goal):
+        return self.out
+
+
+@pytest.mark.parametrize(
+    ("out", "match"),
+    [
+        (torch.zeros(2, 2), r"BadProposer.propose returned shape \(2, 2\), expected \(1, 2\)"),
+        (torch.zeros(1, 3), r"returned shape \(1, 3\), expected \(1, 2\)"),
+        (torch.tensor([[float("nan"), 0.0]]), "non-finite"),
+    ],
+)
+def test_bad_proposer_output_raises(out, match):
+    with pytest.raises(ValueError, match=match):
+        make_curriculum_env(BadProposer(out)).reset()
+
+
+def test_missing_keys_raise_naming_the_key():
+    env = TransformedEnv(TinyGoalEnv(), CurriculumGoalTransform(FixedProposer(FAR), achieved_goal_key="ag"))
+    with pytest.raises(ValueError, match="'ag'"):
+        env.reset()
+    env = make_curriculum_env(FixedProposer(FAR))
+    td = env.reset().exclude("desired_goal")
+    with pytest.raises(ValueError, match=r"'desired_goal' in the root"):
+        env.step(constant_policy([0.0, 0.0])(td))
+    env = make_curriculum_env(FixedProposer(FAR), reward_fn=lambda ag, g: torch.zeros(3))
+    with pytest.raises(ValueError, match=r"reward_fn returned shape \(3,\), expected .* \(1,\)"):
+        env.rollout(2)
+    with pytest.raises(ValueError, match="unknown keys"):
+        CurriculumGoalTransform(FixedProposer(FAR)).set_keys(goal="g")
+
+
+def test_not_a_replay_buffer_transform():
+    transform = CurriculumGoalTransform(FixedProposer(FAR))
+    td = TensorDict({"desired_goal": torch.zeros(4, 2), "achieved_goal": torch.ones(4, 2)}, batch_size=[4])
+    with pytest.raises(NotImplementedError, match="only works inside an env"):
+        transform(td)
+    out = transform.inv(td)
+    torch.testing.assert_close(out["desired_goal"], td["desired_goal"])
+
+
+def test_transform_state_dict_holds_the_proposer_pool():
+    diffusion = GoalDiffusion(GoalDenoiser(goal_dim=2, state_dim=2, hidden_dim=8), n_steps=2)
+    proposer = FinalStateGoalProposer(diffusion, goal_low=-5.0, goal_high=5.0)
+    proposer.set_pool(torch.ones(2, 2))
+    env = make_curriculum_env(proposer)
+    state = env.transform.state_dict()
+    assert int(state["proposer.pool_size"]) == 2
+    torch.testing.assert_close(state["proposer._pool"][:2], torch.ones(2, 2))

@@ -1,0 +1,424 @@
+"""``CurriculumGoalTransform``: condition the training env on curriculum goals (Algorithm 2).
+
+The env keeps sampling its own desired goal ``g_d``; at each reset this transform moves it
+to ``task_goal`` and writes a curriculum goal ``g_c`` from a
+:class:`~torchrl_dicurl.curriculum.GoalProposer` into ``desired_goal``, the key the policy
+reads (Algorithm 2, lines 5-7). At each step it carries ``g_c`` into ``next`` and recomputes
+reward, success and termination against it, so the replay buffer stores transitions
+``(s_t, a_t, r_t, s_{t+1}, g_c)`` (line 9).
+"""
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, fields
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torch import Tensor
+from torchrl.data import Categorical, Composite, TensorSpec
+from torchrl.envs.transforms import Transform
+
+from torchrl_dicurl.curriculum.proposers import GoalProposer
+
+logger = logging.getLogger(__name__)
+
+RewardFn = Callable[[Tensor, Tensor], Tensor]
+
+
+def sparse_goal_reward(achieved_goal: Tensor, desired_goal: Tensor, threshold: float = 0.5) -> Tensor:
+    """The mazes' sparse reward ``-(||ag - g|| > threshold)``: 0 on success, -1 otherwise.
+
+    Args:
+        achieved_goal: ``(..., d)``.
+        desired_goal: ``(..., d)``.
+        threshold: success radius.
+
+    Returns:
+        float reward of shape ``(..., 1)``.
+
+    Examples:
+        >>> import torch
+        >>> sparse_goal_reward(torch.tensor([[0.0, 0.0], [3.0, 0.0]]), torch.zeros(2, 2))
+        tensor([[ 0.],
+                [-1.]])
+    """
+    distance = (achieved_goal - desired_goal).norm(dim=-1, keepdim=True)
+    # where() rather than -(d > t) so that success reads 0., not -0.
+    failed = torch.ones_like(distance).neg()
+    return torch.where(distance > threshold, failed, torch.zeros_like(distance))
+
+
+class CurriculumGoalTransform(Transform):
+    """Replaces the env's desired goal with a curriculum goal (DiCuRL, Algorithm 2).
+
+    **At reset**, for the envs being reset (the ``"_reset"`` mask of batched envs is
+    honoured), the env's own desired goal is copied to ``task_goal`` and
+    ``proposer.propose(task_goal)`` is written to ``desired_goal``. Envs that are not being
+    reset keep their curriculum goal; the proposer is only asked for goals of the envs
+    being reset. ``is_success`` is recomputed against the new goal (``done`` stays
+    ``False`` after a reset, as TorchRL requires).
+
+    **At each step**, ``desired_goal`` (the curriculum goal) is carried from the root to
+    ``next`` and ``task_goal`` is the env's own desired goal in ``next``. Against the
+    curriculum goal the transform recomputes:
+
+    * ``reward = reward_fn(next achieved_goal, curriculum goal)``, cast to the env's
+      reward dtype and shape;
+    * ``is_success = ||achieved_goal - curriculum goal|| <= distance_threshold``, always
+      written (in the env's dtype and shape if the env has the key, else a bool
+      ``(*batch, 1)`` entry that this transform adds to the observation spec);
+    * termination, which the transform owns while enabled: ``terminated = is_success``
+      if ``terminate_on_success`` else never, and ``done = terminated | truncated``.
+      The env's own ``terminated`` (e.g. a maze ending on *its* goal) is overridden; envs
+      that terminate for other reasons should not be used with this transform (or be
+      built with their own goal termination off, e.g.
+      ``make_env(..., terminate_on_success=False)``).
+
+    **Specs.** ``task_goal`` gets a copy of the env's ``desired_goal`` spec, and the
+    ``desired_goal`` spec is kept: curriculum goals must lie inside it (the mazes' spec is
+    the maze box), so give the proposer the same ``goal_low`` / ``goal_high``.
+    ``check_env_specs`` catches goals outside it. Reward and done specs are unchanged.
+
+    **Evaluation.** With :attr:`enabled` set to ``False`` (or inside
+    ``with transform.disabled():``), ``desired_goal`` stays the env's own goal, reward,
+    success and done are the env's, and ``task_goal`` is still written (equal to
+    ``desired_goal``) so the specs do not change. A missing success key is then computed
+    against the env's goal. Toggle between episodes: a reset applies the new mode.
+
+    **Batched envs.** Works on top of a :class:`~torchrl.envs.SerialEnv` /
+    :class:`~torchrl.envs.ParallelEnv` (one proposer call per reset, for the envs being
+    reset) and inside each worker. ``desired_goal`` is registered in the state spec, so
+    batched envs send the curriculum goal to their workers at each step. Inside
+    :class:`~torchrl.envs.ParallelEnv` workers each process holds its own copy of the
+    proposer: to let ``refresh`` in the main process reach them, call
+    ``proposer.share_memory()`` and pass the proposer through ``create_env_kwargs`` as a
+    *list* with one dict per worker (tensors in those arguments are shared with the
+    workers; ParallelEnv deep-copies a single dict, and a proposer captured in a lambda
+    is pickled by value, so both give workers a private copy that never refreshes). Pool
+    picks and noise use each worker's global RNG: call ``ParallelEnv.set_seed`` (one seed
+    per worker), otherwise freshly spawned workers share torch's default seed and draw
+    the same goals.
+
+    **Not a replay-buffer transform.** It needs its parent env (reset masks, specs):
+    :meth:`forward` raises ``NotImplementedError``; :meth:`inv` passes data through
+    unchanged (nothing to invert before ``env.step``).
+
+    Args:
+        proposer: the source of curriculum goals, e.g.
+            :class:`~torchrl_dicurl.curriculum.DiffusionGoalProposer` (refreshed by a
+            trainer hook) or :class:`~torchrl_dicurl.curriculum.PassThroughGoalProposer`.
+
+    Keyword Args:
+        desired_goal_key: the goal the policy reads. Defaults to ``"desired_goal"``.
+        achieved_goal_key: the goal-space image of the state. Defaults to
+            ``"achieved_goal"``.
+        task_goal_key: where the env's own goal is kept. Defaults to ``"task_goal"``.
+        reward_key: Defaults to ``"reward"``.
+        success_key: Defaults to ``"is_success"``.
+        distance_threshold: success radius (the mazes' 0.5).
+        reward_fn: ``(achieved_goal, goal) -> reward (..., 1)``; defaults to the mazes'
+            sparse ``-(||ag - g|| > distance_threshold)``.
+        terminate_on_success: end the episode when the curriculum goal is reached (the
+            authors' setting). Defaults to ``True``.
+
+    Keys can also be changed with :meth:`set_keys` (including ``terminated``,
+    ``truncated`` and ``done``).
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.envs.utils import check_env_specs
+        >>> from torchrl_dicurl.curriculum import GoalProposer
+        >>> from torchrl_dicurl.envs import make_env
+        >>> class StartGoal(GoalProposer):  # a curriculum goal at the maze start
+        ...     def propose(self, task_goal):
+        ...         return torch.zeros_like(task_goal)
+        >>> transform = CurriculumGoalTransform(StartGoal())
+        >>> env = make_env("PointUMaze", seed=0).append_transform(transform)
+        >>> check_env_specs(env)
+        >>> td = env.reset()
+        >>> td["desired_goal"], td["task_goal"]
+        (tensor([0., 0.]), tensor([0., 8.]))
+        >>> td = env.step(td.set("action", torch.zeros(2)))  # stay at the start
+        >>> td["next", "desired_goal"], td["next", "reward"], td["next", "terminated"]
+        (tensor([0., 0.]), tensor([0.]), tensor([True]))
+        >>> with transform.disabled():
+        ...     env.reset()["desired_goal"]
+        tensor([0., 8.])
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Keys read and written by the transform.
+
+        Attributes:
+            desired_goal: the goal the policy reads (curriculum goal while enabled).
+            achieved_goal: the goal-space image of the state.
+            task_goal: the env's own desired goal.
+            reward, success, terminated, truncated, done: the entries recomputed.
+        """
+
+        desired_goal: NestedKey = "desired_goal"
+        achieved_goal: NestedKey = "achieved_goal"
+        task_goal: NestedKey = "task_goal"
+        reward: NestedKey = "reward"
+        success: NestedKey = "is_success"
+        terminated: NestedKey = "terminated"
+        truncated: NestedKey = "truncated"
+        done: NestedKey = "done"
+
+    def __init__(
+        self,
+        proposer: GoalProposer,
+        *,
+        desired_goal_key: NestedKey = "desired_goal",
+        achieved_goal_key: NestedKey = "achieved_goal",
+        task_goal_key: NestedKey = "task_goal",
+        reward_key: NestedKey = "reward",
+        success_key: NestedKey = "is_success",
+        distance_threshold: float = 0.5,
+        reward_fn: RewardFn | None = None,
+        terminate_on_success: bool = True,
+    ) -> None:
+        super().__init__()
+        if distance_threshold < 0:
+            raise ValueError(f"distance_threshold must be >= 0, got {distance_threshold}.")
+        self.proposer = proposer
+        self.distance_threshold = float(distance_threshold)
+        self.reward_fn = reward_fn
+        self.terminate_on_success = terminate_on_success
+        self.enabled = True
+        self._keys = self._AcceptedKeys()
+        self.set_keys(
+            desired_goal=desired_goal_key,
+            achieved_goal=achieved_goal_key,
+            task_goal=task_goal_key,
+            reward=reward_key,
+            success=success_key,
+        )
+
+    # ------------------------------------------------------------------ configuration
+    @property
+    def keys(self) -> CurriculumGoalTransform._AcceptedKeys:
+        """The keys in use (see :meth:`set_keys`)."""
+        return self._keys
+
+    def set_keys(self, **kwargs: NestedKey) -> CurriculumGoalTransform:
+        """Changes keys, e.g. ``set_keys(desired_goal="goal", success="success")``.
+
+        Raises:
+            ValueError: an unknown key name.
+
+        Examples:
+            >>> from torchrl_dicurl.curriculum import PassThroughGoalProposer
+            >>> t = CurriculumGoalTransform(PassThroughGoalProposer()).set_keys(success="success")
+            >>> t.keys.success
+            'success'
+        """
+        known = {f.name for f in fields(self._AcceptedKeys)}
+        unknown = set(kwargs) - known
+        if unknown:
+            raise ValueError(f"unknown keys {sorted(unknown)}; accepted: {sorted(known)}.")
+        for name, key in kwargs.items():
+            setattr(self._keys, name, key)
+        self.in_keys = [self._keys.achieved_goal, self._keys.desired_goal]
+        self.out_keys = [self._keys.desired_goal, self._keys.task_goal]
+        return self
+
+    @contextlib.contextmanager
+    def disabled(self) -> Iterator[CurriculumGoalTransform]:
+        """Context manager for evaluation on the env's own goals (restores the old mode).
+
+        Examples:
+            >>> from torchrl_dicurl.curriculum import PassThroughGoalProposer
+            >>> t = CurriculumGoalTransform(PassThroughGoalProposer())
+            >>> with t.disabled():
+            ...     t.enabled
+            False
+            >>> t.enabled
+            True
+        """
+        previous = self.enabled
+        self.enabled = False
+        try:
+            yield self
+        finally:
+            self.enabled = previous
+
+    # ------------------------------------------------------------------ reset
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        keys = self._keys
+        env_goal = _require(tensordict_reset, keys.desired_goal, "reset")
+        tensordict_reset.set(keys.task_goal, env_goal.clone())
+        goal = env_goal
+        if self.enabled:
+            reset = self._reset_mask(tensordict, tensordict_reset.batch_size)
+            current = tensordict.get(keys.desired_goal, None) if tensordict is not None else None
+            goal = self._propose(env_goal, reset, current)
+            tensordict_reset.set(keys.desired_goal, goal)
+        if self.enabled or keys.success not in tensordict_reset.keys(True, True):
+            achieved = _require(tensordict_reset, keys.achieved_goal, "reset")
+            self._write_success(tensordict_reset, self._success(achieved, goal))
+        return tensordict_reset
+
+    def _reset_on_native_autoreset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        return self._reset(tensordict, tensordict_reset)
+
+    def _reset_mask(self, tensordict: TensorDictBase | None, batch_size: torch.Size) -> Tensor:
+        """Which envs are being reset, shaped like the batch (all of them without a mask)."""
+        reset_keys = self.parent.reset_keys if self.parent is not None else ["_reset"]
+        if len(reset_keys) != 1:
+            raise RuntimeError(
+                f"CurriculumGoalTransform supports envs with a single reset key, got {reset_keys}."
+            )
+        reset = tensordict.get(reset_keys[0], None) if tensordict is not None else None
+        if reset is None:
+            return torch.ones(batch_size, dtype=torch.bool)
+        # "_reset" is shaped like "done", (*batch, 1); reduce the trailing dims.
+        return reset.reshape(*batch_size, -1).any(-1)
+
+    def _propose(self, env_goal: Tensor, reset: Tensor, current: Tensor | None) -> Tensor:
+        """Curriculum goals for the reset envs; the others keep ``current`` if known."""
+        goal_dim = env_goal.shape[-1]
+        task_goal = env_goal.reshape(-1, goal_dim)
+        keep = env_goal if current is None else current
+        goal = keep.reshape(-1, goal_dim).to(env_goal).clone()
+        mask = reset.reshape(-1).to(env_goal.device)
+        n_reset = int(mask.sum())
+        if n_reset:
+            proposed = self.proposer.propose(task_goal[mask])
+            _check_proposed(proposed, (n_reset, goal_dim), self.proposer)
+            goal[mask] = proposed.to(goal)
+        return goal.reshape(env_goal.shape)
+
+    # ------------------------------------------------------------------ step
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        keys = self._keys
+        env_goal = _require(next_tensordict, keys.desired_goal, "next")
+        next_tensordict.set(keys.task_goal, env_goal.clone())
+        if not self.enabled:
+            if keys.success not in next_tensordict.keys(True, True):
+                achieved = _require(next_tensordict, keys.achieved_goal, "next")
+                self._write_success(next_tensordict, self._success(achieved, env_goal))
+            return next_tensordict
+        goal = _require(tensordict, keys.desired_goal, "root (step input)")
+        if goal.shape != env_goal.shape:
+            raise ValueError(
+                f"curriculum goal {keys.desired_goal!r} has shape {tuple(goal.shape)}, "
+                f"the env's goal has shape {tuple(env_goal.shape)}."
+            )
+        next_tensordict.set(keys.desired_goal, goal.clone())
+        achieved = _require(next_tensordict, keys.achieved_goal, "next")
+        self._write_reward(next_tensordict, achieved, goal)
+        success = self._success(achieved, goal)
+        self._write_success(next_tensordict, success)
+        self._write_done(next_tensordict, success)
+        return next_tensordict
+
+    def _success(self, achieved: Tensor, goal: Tensor) -> Tensor:
+        """``(*batch, 1)`` bool: achieved goal within ``distance_threshold`` of ``goal``."""
+        return (achieved - goal).norm(dim=-1, keepdim=True) <= self.distance_threshold
+
+    def _write_reward(self, next_tensordict: TensorDictBase, achieved: Tensor, goal: Tensor) -> None:
+        env_reward = _require(next_tensordict, self._keys.reward, "next")
+        if self.reward_fn is None:
+            reward = sparse_goal_reward(achieved, goal, self.distance_threshold)
+        else:
+            reward = self.reward_fn(achieved, goal)
+        if reward.numel() != env_reward.numel():
+            raise ValueError(
+                f"reward_fn returned shape {tuple(reward.shape)}, expected the env's reward "
+                f"shape {tuple(env_reward.shape)}."
+            )
+        next_tensordict.set(self._keys.reward, reward.reshape(env_reward.shape).to(env_reward))
+
+    def _write_success(self, tensordict: TensorDictBase, success: Tensor) -> None:
+        existing = tensordict.get(self._keys.success, None)
+        if existing is not None:
+            success = success.reshape(existing.shape).to(existing.dtype)
+        tensordict.set(self._keys.success, success)
+
+    def _write_done(self, next_tensordict: TensorDictBase, success: Tensor) -> None:
+        keys = self._keys
+        env_terminated = _require(next_tensordict, keys.terminated, "next")
+        terminated = success if self.terminate_on_success else torch.zeros_like(success)
+        terminated = terminated.reshape(env_terminated.shape)
+        next_tensordict.set(keys.terminated, terminated)
+        truncated = next_tensordict.get(keys.truncated, None)
+        done = terminated if truncated is None else terminated | truncated.reshape(terminated.shape)
+        next_tensordict.set(keys.done, done.clone())
+
+    # ------------------------------------------------------------------ specs
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        """Adds ``task_goal`` (a copy of the desired-goal spec) and, if absent, ``is_success``."""
+        keys = self._keys
+        goal_spec = _require_spec(observation_spec, keys.desired_goal)
+        _require_spec(observation_spec, keys.achieved_goal)
+        observation_spec[keys.task_goal] = goal_spec.clone()
+        if keys.success not in observation_spec.keys(True, True):
+            observation_spec[keys.success] = Categorical(
+                2,
+                shape=(*observation_spec.shape, 1),
+                dtype=torch.bool,
+                device=goal_spec.device,
+            )
+        return observation_spec
+
+    def transform_input_spec(self, input_spec: Composite) -> Composite:
+        """Registers ``desired_goal`` as state, so batched envs pass ``g_c`` to each step."""
+        goal_spec = _require_spec(self.parent.full_observation_spec, self._keys.desired_goal)
+        state_spec = input_spec.get("full_state_spec", None)
+        if state_spec is None:
+            state_spec = Composite(shape=input_spec.shape, device=input_spec.device)
+        state_spec[self._keys.desired_goal] = goal_spec.clone()
+        input_spec["full_state_spec"] = state_spec
+        return input_spec
+
+    # ------------------------------------------------------------------ offline use
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Not available: the transform needs its env (reset masks, specs)."""
+        raise NotImplementedError(
+            f"{type(self).__name__} only works inside an env (TransformedEnv); it cannot "
+            "transform replay-buffer samples. Relabel stored goals with HER instead."
+        )
+
+    def extra_repr(self) -> str:
+        return (
+            f"proposer={type(self.proposer).__name__}, enabled={self.enabled}, "
+            f"distance_threshold={self.distance_threshold}, "
+            f"terminate_on_success={self.terminate_on_success}"
+        )
+
+
+def _require(tensordict: TensorDictBase, key: NestedKey, where: str) -> Tensor:
+    value = tensordict.get(key, None)
+    if value is None:
+        raise ValueError(
+            f"CurriculumGoalTransform needs {key!r} in the {where} tensordict; found keys "
+            f"{sorted(map(str, tensordict.keys(True, True)))}."
+        )
+    return value
+
+
+def _require_spec(spec: Composite, key: NestedKey) -> TensorSpec:
+    if key not in spec.keys(True, True):
+        raise ValueError(
+            f"CurriculumGoalTransform needs {key!r} in the env's observation spec; found "
+            f"{sorted(map(str, spec.keys(True, True)))}."
+        )
+    return spec[key]
+
+
+def _check_proposed(proposed: Tensor, expected: tuple[int, int], proposer: GoalProposer) -> None:
+    name = type(proposer).__name__
+    if tuple(proposed.shape) != expected:
+        raise ValueError(
+            f"{name}.propose returned shape {tuple(proposed.shape)}, expected {expected} "
+            "(one goal per env being reset)."
+        )
+    if not torch.isfinite(proposed).all():
+        raise ValueError(f"{name}.propose returned non-finite goals (NaN or inf).")

@@ -1,0 +1,83 @@
+"""Success-rate curves across seeds (paper Fig. 1 / 17), read from runs' ``metrics.csv``."""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+
+def load_metrics(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """Reads a run's ``metrics.csv`` into column arrays.
+
+    Args:
+        run_dir: a training run's output directory.
+
+    Returns:
+        ``{"env_steps": ..., "success_rate": ..., ...}``.
+
+    Examples:
+        >>> import tempfile, pathlib
+        >>> d = pathlib.Path(tempfile.mkdtemp())
+        >>> _ = (d / "metrics.csv").write_text("env_steps,success_rate\\n1000,0.1\\n2000,0.5\\n")
+        >>> load_metrics(d)["success_rate"]
+        array([0.1, 0.5])
+    """
+    path = Path(run_dir) / "metrics.csv"
+    if not path.exists():
+        raise FileNotFoundError(f"no metrics.csv in {run_dir}: is it a training output dir?")
+    data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
+    return {name: np.asarray(data[name], dtype=float) for name in data.dtype.names}
+
+
+def success_band(run_dirs: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and standard deviation of the success rate across runs, on a common step grid.
+
+    Runs are cut to the shortest one so every point averages the same seeds.
+
+    Returns:
+        ``(env_steps, mean, std)``.
+
+    Examples:
+        >>> steps, mean, std = success_band(["run_seed0", "run_seed1"])  # doctest: +SKIP
+    """
+    runs = [load_metrics(d) for d in run_dirs]
+    length = min(len(r["env_steps"]) for r in runs)
+    steps = runs[0]["env_steps"][:length]
+    rates = np.stack([r["success_rate"][:length] for r in runs])
+    return steps, rates.mean(axis=0), rates.std(axis=0)
+
+
+def plot_success_curves(
+    groups: dict[str, Sequence[str | Path]],
+    ax: plt.Axes | None = None,
+    title: str | None = None,
+) -> plt.Axes:
+    """Draws one mean curve with a +-1 std band per group of runs (a method's seeds).
+
+    Args:
+        groups: label -> run directories (one per seed).
+        ax: axes to draw on; a new figure if omitted.
+        title: axes title.
+
+    Returns:
+        The axes.
+
+    Examples:
+        >>> ax = plot_success_curves({"DiCuRL": ["runs/u0", "runs/u1"]})  # doctest: +SKIP
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 3.5))
+    for label, run_dirs in groups.items():
+        steps, mean, std = success_band(run_dirs)
+        ax.plot(steps, mean, label=f"{label} ({len(run_dirs)} seeds)")
+        ax.fill_between(steps, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.25)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("test success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize="small")
+    if title:
+        ax.set_title(title)
+    return ax
