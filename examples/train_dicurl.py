@@ -19,10 +19,10 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_dicurl.trainers import DiCuRLConfig, train
 
-ConfigStore.instance().store(name="train_dicurl", node=DiCuRLConfig)
+ConfigStore.instance().store(name="dicurl_schema", node=DiCuRLConfig)
 
 
-@hydra.main(version_base=None, config_name="train_dicurl")
+@hydra.main(version_base=None, config_path="config", config_name="train_dicurl")
 def main(cfg: DictConfig) -> None:
     config = DiCuRLConfig(**OmegaConf.to_container(cfg, resolve=True))
     summary = train(config)

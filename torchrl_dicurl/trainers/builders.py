@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import HERReplayBuffer, LazyTensorStorage
 from torchrl.envs import EnvBase
@@ -54,12 +54,17 @@ def make_sac_networks(
     action_spec = env.full_action_spec[env.action_key]
     action_dim = action_spec.shape[-1]
     cells = [hidden_dim] * num_layers
-    actor_net = nn.Sequential(
-        MLP(out_features=2 * action_dim, num_cells=cells, activation_class=nn.ReLU, device=device),
-        NormalParamExtractor(scale_mapping="biased_softplus_1.0"),
+    # MLP concatenates its inputs; nn.Sequential would not, hence two modules
+    actor_net = TensorDictSequential(
+        TensorDictModule(
+            MLP(out_features=2 * action_dim, num_cells=cells, activation_class=nn.ReLU, device=device),
+            in_keys=[OBSERVATION_KEY, GOAL_KEY],
+            out_keys=["params"],
+        ),
+        TensorDictModule(NormalParamExtractor(), in_keys=["params"], out_keys=["loc", "scale"]),
     )
     actor = ProbabilisticActor(
-        TensorDictModule(actor_net, in_keys=[OBSERVATION_KEY, GOAL_KEY], out_keys=["loc", "scale"]),
+        actor_net,
         in_keys=["loc", "scale"],
         spec=action_spec,
         distribution_class=TanhNormal,
@@ -122,7 +127,6 @@ def make_her_replay_buffer(
     reward_fn: Callable[[TensorDictBase], torch.Tensor],
     *,
     capacity: int = 1_000_000,
-    batch_size: int = 512,
     her_ratio: float = 0.8,
 ) -> HERReplayBuffer:
     """TorchRL's HER buffer with the "future" strategy; rewards are recomputed on relabel.
@@ -130,7 +134,6 @@ def make_her_replay_buffer(
     Args:
         reward_fn: reward of a relabelled transition (the AIM reward or the sparse reward).
         capacity: number of transitions kept.
-        batch_size: default sample size.
         her_ratio: fraction of each batch relabelled with a future achieved goal.
 
     Returns:
@@ -145,8 +148,8 @@ def make_her_replay_buffer(
         reward_fn,
         her_ratio=her_ratio,
         strategy="future",
+        # no default batch size: SAC, AIM and the curriculum each sample their own
         storage=LazyTensorStorage(capacity),
-        batch_size=batch_size,
     )
 
 

@@ -29,7 +29,7 @@ from torchrl_dicurl.curriculum.proposers import (
     GoalProposer,
     PassThroughGoalProposer,
 )
-from torchrl_dicurl.envs import make_env
+from torchrl_dicurl.envs import SUCCESS_DISTANCE, make_env
 from torchrl_dicurl.modules.aim import AIMPotential
 from torchrl_dicurl.modules.diffusion import GoalDenoiser, GoalDiffusion
 from torchrl_dicurl.objectives.aim import AIMLoss
@@ -41,7 +41,7 @@ from torchrl_dicurl.trainers.builders import (
     make_sac_networks,
 )
 from torchrl_dicurl.trainers.config import DiCuRLConfig
-from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHook
+from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, DetachedOptimizationStepper, EvaluationHook
 from torchrl_dicurl.trainers.trajectories import TrajectoryPool
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 from torchrl_dicurl.transforms.curriculum import CurriculumGoalTransform, sparse_goal_reward
@@ -133,8 +133,8 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         goal_high=maze.goal_high,
     )
     proposer = _make_proposer(cfg, diffusion, maze)
-    curriculum = CurriculumGoalTransform(proposer, distance_threshold=maze.distance_threshold)
-    train_env = TransformedEnv(base_env, curriculum)
+    curriculum = CurriculumGoalTransform(proposer, distance_threshold=SUCCESS_DISTANCE)
+    train_env = base_env.append_transform(curriculum)
     eval_env = make_env(cfg.env, seed=cfg.seed + 10_000, device=cfg.device, **cfg.env_kwargs)
 
     actor, qvalue = make_sac_networks(train_env, hidden_dim=cfg.hidden_dim, num_layers=cfg.num_layers, device=cfg.device)
@@ -142,7 +142,7 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
 
     aim_loss = AIMLoss(AIMPotential(goal_dim), lambda_=cfg.resolved_aim_lambda)
     replay_buffer = make_her_replay_buffer(
-        _reward_fn(cfg, aim_loss), capacity=cfg.buffer_capacity, batch_size=cfg.batch_size, her_ratio=cfg.her_ratio
+        _reward_fn(cfg, aim_loss), capacity=cfg.buffer_capacity, her_ratio=cfg.her_ratio
     )
     if cfg.reward == "aim":
         replay_buffer.append_transform(AIMRewardTransform(aim_loss))
@@ -153,6 +153,7 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         frames_per_batch=cfg.frames_per_batch,
         total_frames=-1,  # the Trainer stops at cfg.total_steps, also after a resume
         init_random_frames=cfg.init_random_steps,
+        auto_register_policy_transforms=False,  # the MLP policy needs no extra transform
     )
     checkpoint_dir = output_dir / "checkpoints"
     trainer = Trainer(
@@ -162,6 +163,7 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         optim_steps_per_batch=max(1, round(cfg.frames_per_batch * cfg.updates_per_step)),
         loss_module=sac_loss,
         optimizer=torch.optim.Adam(sac_loss.parameters(), lr=cfg.lr),
+        optimization_stepper=DetachedOptimizationStepper(),
         logger=make_logger(cfg.logger, str(output_dir), exp_name="logs"),
         progress_bar=cfg.progress_bar,
         log_interval=0,
@@ -169,7 +171,11 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         checkpoint=Checkpoint(rng=GlobalRNGState(), diffusion=diffusion, aim=aim_loss),
         checkpoint_rotation=CheckpointRotation(checkpoint_dir, keep_last=1),
     )
-    ReplayBufferTrainer(replay_buffer, batch_size=cfg.batch_size).register(trainer)
+    # ReplayBufferTrainer.register would also add a priority update this uniform buffer lacks
+    replay_hook = ReplayBufferTrainer(replay_buffer, batch_size=cfg.batch_size)
+    trainer.register_op("batch_process", replay_hook.extend)
+    trainer.register_op("process_optim_batch", replay_hook.sample)
+    trainer.register_module("replay_buffer", replay_hook)
     trainer.register_op("post_optim", TargetNetUpdaterHook(target_updater))
     if cfg.reward == "aim" or cfg.uses_curriculum:
         aim_optimizer = torch.optim.Adam(aim_loss.parameters(), lr=cfg.aim_lr)
@@ -188,10 +194,11 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
             iterations=cfg.curriculum_iterations,
             batch_size=cfg.curriculum_batch_size,
             n_desired_goals=cfg.n_desired_goals,
+            goals_csv=output_dir / "curriculum_goals.csv",
         ).register(trainer)
     evaluation = EvaluationHook(
         eval_env, actor, every_steps=cfg.eval_every_steps, episodes=cfg.eval_episodes,
-        max_steps=maze.horizon, csv_path=output_dir / "metrics.csv",
+        max_steps=maze.maze.horizon, csv_path=output_dir / "metrics.csv",
     )
     evaluation.register(trainer)
     return DiCuRLRun(cfg, trainer, train_env, eval_env, curriculum, proposer, diffusion, aim_loss, evaluation, checkpoint_dir)

@@ -22,7 +22,7 @@ from tensordict import TensorDictBase
 from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 from torchrl.objectives import LossModule
-from torchrl.trainers import Trainer, TrainerHookBase
+from torchrl.trainers import DefaultOptimizationStepper, Trainer, TrainerHookBase
 
 from torchrl_dicurl.curriculum.proposers import FinalStateGoalProposer, GoalProposer
 from torchrl_dicurl.trainers.trajectories import TrajectoryPool
@@ -48,6 +48,24 @@ def _optimise(loss: LossModule, optimizer: torch.optim.Optimizer, batch: TensorD
     total.backward()
     optimizer.step()
     return losses.detach()
+
+
+def _truncate_csv(path: Path, keep: Callable[[dict[str, str]], bool]) -> None:
+    """Rewrites a CSV file with only the rows ``keep`` accepts."""
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        fields, rows = reader.fieldnames, [row for row in reader if keep(row)]
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+class DetachedOptimizationStepper(DefaultOptimizationStepper):
+    """TorchRL's default SAC step, returning detached losses so loggers get plain numbers."""
+
+    def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
+        return super().step(trainer, sub_batch).detach()
 
 
 class _Periodic:
@@ -86,6 +104,8 @@ class CurriculumHook(TrainerHookBase):
         iterations: optimiser steps per update (authors: 300).
         batch_size: replay transitions per step (authors: 700).
         n_desired_goals: desired-goal samples matched in Eq. 12 (authors: 100).
+        goals_csv: if given, every update appends its pool of curriculum goals to this CSV
+            (``env_steps, update, goal_0, goal_1, ...``) for the curriculum plots.
 
     Examples:
         >>> hook = CurriculumHook(loss, optimizer, proposer, rb, pool, env.sample_desired_goals)  # doctest: +SKIP
@@ -105,6 +125,7 @@ class CurriculumHook(TrainerHookBase):
         iterations: int = 300,
         batch_size: int = 700,
         n_desired_goals: int = 100,
+        goals_csv: str | Path | None = None,
     ) -> None:
         self.loss = loss
         self.optimizer = optimizer
@@ -115,7 +136,9 @@ class CurriculumHook(TrainerHookBase):
         self.iterations = iterations
         self.batch_size = batch_size
         self.n_desired_goals = n_desired_goals
+        self.goals_csv = Path(goals_csv) if goals_csv is not None else None
         self._period = _Periodic(every_episodes)
+        self._trainer: Trainer | None = None
         self.updates = 0
         self.last_metrics: dict[str, float] = {}
 
@@ -139,6 +162,7 @@ class CurriculumHook(TrainerHookBase):
             losses = _optimise(self.loss, self.optimizer, _sample_storage(self.replay_buffer, self.batch_size))
         self._refresh_proposer()
         self.updates += 1
+        self._record_goals()
         self.last_metrics = {f"curriculum/{k}": float(v) for k, v in losses.items() if v.numel() == 1}
         self.last_metrics["curriculum/update_seconds"] = time.perf_counter() - start
         logger.debug("curriculum update %d: %s", self.updates, self.last_metrics)
@@ -150,6 +174,18 @@ class CurriculumHook(TrainerHookBase):
             return
         desired = torch.as_tensor(self.desired_goal_sampler(self.n_desired_goals), dtype=torch.float32)
         self.proposer.refresh(self.pool.padded_states(), desired)
+
+    def _record_goals(self) -> None:
+        if self.goals_csv is None:
+            return
+        goals = self.proposer.pool.detach().cpu().tolist()
+        steps = self._trainer.collected_frames if self._trainer is not None else -1
+        new_file = not self.goals_csv.exists()
+        with self.goals_csv.open("a", newline="") as f:
+            writer = csv.writer(f)
+            if new_file:
+                writer.writerow(["env_steps", "update", *(f"goal_{i}" for i in range(len(goals[0])))])
+            writer.writerows([steps, self.updates, *goal] for goal in goals)
 
     def log(self, batch: TensorDictBase) -> dict[str, Any] | None:
         """``post_steps_log`` op: reports the last update's losses once."""
@@ -171,8 +207,12 @@ class CurriculumHook(TrainerHookBase):
         self.pool.load_state_dict(state_dict["pool"])
         self._period.last = int(state_dict["last"])
         self.updates = int(state_dict["updates"])
+        if self.goals_csv is not None and self.goals_csv.exists():
+            # a crash after the checkpoint left rows that the resumed run will write again
+            _truncate_csv(self.goals_csv, lambda row: int(row["update"]) <= self.updates)
 
     def register(self, trainer: Trainer, name: str = "curriculum") -> None:
+        self._trainer = trainer
         trainer.register_op("batch_process", self.extend)
         trainer.register_op("post_steps", self)
         trainer.register_op("post_steps_log", self.log)
@@ -339,6 +379,10 @@ class EvaluationHook(TrainerHookBase):
         self._period.last = int(state_dict["last"])
         self.wall_clock_offset = float(state_dict["wall_clock"])
         self._start = time.perf_counter()
+        if self.csv_path is not None and self.csv_path.exists():
+            # a crash after the checkpoint left rows that the resumed run will write again
+            last = self.history[-1]["env_steps"] if self.history else -1
+            _truncate_csv(self.csv_path, lambda row: float(row["env_steps"]) <= last)
 
     def register(self, trainer: Trainer, name: str = "evaluation") -> None:
         self._trainer = trainer

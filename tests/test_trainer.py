@@ -1,0 +1,175 @@
+"""The DiCuRL loop on TorchRL's Trainer: smoke runs, checkpoint/resume, evaluation goals."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from torchrl_dicurl.trainers import DiCuRLConfig, TrajectoryPool, build_run, steps_to_success, train
+from torchrl_dicurl.trainers.dicurl import resume_if_possible
+
+TINY = dict(
+    hidden_dim=32,
+    num_layers=2,
+    batch_size=32,
+    init_random_steps=100,
+    frames_per_batch=50,
+    denoiser_hidden_dim=32,
+    curriculum_every_episodes=1,
+    curriculum_iterations=3,
+    curriculum_batch_size=64,
+    pool_trajectories=10,
+    n_desired_goals=5,
+    aim_every_steps=100,
+    aim_batch_size=32,
+    eval_every_steps=100,
+    eval_episodes=2,
+    checkpoint_every_steps=100,
+    buffer_capacity=5_000,
+    progress_bar=False,
+)
+
+
+def tiny_cfg(tmp_path: Path, **overrides) -> DiCuRLConfig:
+    return DiCuRLConfig(**{**TINY, "output_dir": str(tmp_path / "run"), "total_steps": 300, **overrides})
+
+
+def _scalar_log(output_dir: str, name: str) -> list[float]:
+    path = Path(output_dir, "logs", "scalars", f"{name}.csv")  # TorchRL's CSVLogger layout
+    with path.open() as f:
+        return [float(row[-1]) for row in csv.reader(f)]
+
+
+@pytest.mark.parametrize("env", ["PointUMaze", "PointNMaze", "PointSpiralMaze"])
+def test_smoke_run_writes_outputs_with_finite_losses(tmp_path, env):
+    cfg = tiny_cfg(tmp_path, env=env)
+    summary = train(cfg)
+    out = Path(cfg.output_dir)
+    assert summary["env_steps"] >= 300
+    with (out / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["env_steps"]) for r in rows] == [100, 200, 300]
+    assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows)
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["config"]["env"] == env and on_disk["final_success_rate"] == float(rows[-1]["success_rate"])
+    for name in ("loss_qvalue", "loss_actor", "aim/loss_aim", "curriculum/loss_diffusion"):
+        values = _scalar_log(cfg.output_dir, name)
+        assert values and all(math.isfinite(v) for v in values), name
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [dict(method="dicurl_st"), dict(method="sac"), dict(method="sac_random_start"), dict(xi_q=0.0), dict(xi_r=0.0)],
+    ids=["dicurl_st", "sac", "sac_random_start", "no_q", "no_aim"],
+)
+def test_variants_run(tmp_path, overrides):
+    summary = train(tiny_cfg(tmp_path, total_steps=200, **overrides))
+    assert summary["env_steps"] >= 200 and summary["method"] == overrides.get("method", "dicurl")
+
+
+def test_checkpoint_reloads_identical_state_and_training_continues(tmp_path):
+    first = build_run(tiny_cfg(tmp_path, total_steps=200))
+    first.trainer.train()
+    saved_actor = {k: v.clone() for k, v in first.trainer.loss_module.actor_network_params.flatten_keys().items()}
+    saved_diffusion = {k: v.clone() for k, v in first.diffusion.state_dict().items()}
+    saved_pool = first.proposer.pool.clone()
+    saved_rb = len(first.trainer._modules["replay_buffer"].replay_buffer)
+
+    second = build_run(tiny_cfg(tmp_path, total_steps=400))
+    assert resume_if_possible(second)
+    assert second.trainer.collected_frames == first.trainer.collected_frames
+    for k, v in second.trainer.loss_module.actor_network_params.flatten_keys().items():
+        torch.testing.assert_close(v, saved_actor[k], rtol=0, atol=0)
+    for k, v in second.diffusion.state_dict().items():
+        torch.testing.assert_close(v, saved_diffusion[k], rtol=0, atol=0)
+    torch.testing.assert_close(second.proposer.pool, saved_pool)
+    assert len(second.trainer._modules["replay_buffer"].replay_buffer) == saved_rb
+    assert len(second.evaluation.history) == len(first.evaluation.history)
+
+    second.trainer.train()
+    assert second.trainer.collected_frames >= 400
+    assert [row["env_steps"] for row in second.evaluation.history] == [100, 200, 300, 400]
+    with (Path(second.cfg.output_dir) / "metrics.csv").open() as f:
+        assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300, 400]
+    changed = any(
+        not torch.equal(v, saved_actor[k])
+        for k, v in second.trainer.loss_module.actor_network_params.flatten_keys().items()
+    )
+    assert changed, "training after the resume did not update the actor"
+
+
+def test_evaluation_uses_true_desired_goal_while_training_uses_curriculum(tmp_path):
+    run = build_run(tiny_cfg(tmp_path, total_steps=300))
+    run.trainer.train()
+    task_goal = torch.tensor([0.0, 8.0])
+    eval_rollout = run.eval_env.rollout(20, run.trainer.loss_module.actor_network)
+    assert torch.equal(eval_rollout["desired_goal"], task_goal.expand_as(eval_rollout["desired_goal"]))
+    train_td = run.train_env.reset()
+    assert torch.equal(train_td["task_goal"], task_goal)
+    assert not torch.equal(train_td["desired_goal"], task_goal)
+
+
+def _first_curriculum(tmp_path, **overrides):
+    # one real-size diffusion update on random-exploration data around the start
+    cfg = tiny_cfg(
+        tmp_path, total_steps=1000, init_random_steps=1000, curriculum_every_episodes=10,
+        curriculum_iterations=200, curriculum_batch_size=256, denoiser_hidden_dim=128,
+        pool_trajectories=10, n_desired_goals=10, eval_every_steps=1000, **overrides,
+    )
+    run = build_run(cfg)
+    run.trainer.train()
+    return run, run.train_env.base_env._env.unwrapped
+
+
+def test_early_curriculum_goals_differ_from_desired_goal_inside_the_maze(tmp_path):
+    run, maze = _first_curriculum(tmp_path)
+    pool = run.proposer.pool.numpy()
+    assert len(pool) == 10
+    assert np.linalg.norm(pool - maze.goal, axis=-1).min() > 0.5  # not the desired goal yet
+    assert (pool >= maze.goal_low).all() and (pool <= maze.goal_high).all()
+    rows = list(csv.DictReader((Path(run.cfg.output_dir) / "curriculum_goals.csv").open()))
+    assert len(rows) == 10 and {r["update"] for r in rows} == {"1"}
+    proposed = run.train_env.reset()["desired_goal"]
+    assert not torch.equal(proposed, torch.as_tensor(maze.goal, dtype=torch.float32))
+
+
+def test_diffusion_term_alone_proposes_feasible_goals_near_visited_states(tmp_path):
+    # L_d alone fits p(g | s) on visited (state, achieved goal) pairs: goals in free space
+    # (a goal may lie closer to a wall than the agent's radius, as the env accepts)
+    run, maze = _first_curriculum(tmp_path, xi_q=0.0, xi_r=0.0)
+    pool = run.proposer.pool.numpy()
+    assert (~maze.maze.in_wall(pool)).mean() >= 0.9
+    assert np.linalg.norm(pool - maze.goal, axis=-1).min() > 2.0
+
+
+def test_trajectory_pool_stitches_episodes_across_batches():
+    from tensordict import TensorDict
+
+    pool = TrajectoryPool(capacity=3)
+    states = torch.arange(10.0).unsqueeze(-1)
+    done = torch.zeros(10, 1, dtype=torch.bool)
+    done[[2, 8]] = True
+    for part in (slice(0, 5), slice(5, 10)):
+        pool.extend(TensorDict({"observation": states[part], "next": {"done": done[part]}}, [5]))
+    assert [ep.squeeze(-1).tolist() for ep in pool.episodes] == [[0, 1, 2], [3, 4, 5, 6, 7, 8]]
+    assert pool.padded_states().shape == (2, 6, 1)
+    assert pool.padded_states()[0].squeeze(-1).tolist() == [0, 1, 2, 2, 2, 2]
+    restored = TrajectoryPool(capacity=3)
+    restored.load_state_dict(pool.state_dict())
+    restored.extend(TensorDict({"observation": torch.tensor([[10.0]]), "next": {"done": torch.tensor([[True]])}}, [1]))
+    assert restored.episodes[-1].squeeze(-1).tolist() == [9, 10]
+
+
+def test_steps_to_success_and_bad_config():
+    history = [{"env_steps": 1000, "success_rate": 0.1}, {"env_steps": 2000, "success_rate": 1.0}]
+    assert steps_to_success(history, 0.3) == 2000 and steps_to_success(history, 1.0) == 2000
+    assert steps_to_success(history[:1], 0.3) is None
+    with pytest.raises(ValueError, match="method"):
+        DiCuRLConfig(method="ppo")
+    with pytest.raises(ValueError, match="total_steps"):
+        DiCuRLConfig(total_steps=0)
