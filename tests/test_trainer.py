@@ -173,3 +173,27 @@ def test_steps_to_success_and_bad_config():
         DiCuRLConfig(method="ppo")
     with pytest.raises(ValueError, match="total_steps"):
         DiCuRLConfig(total_steps=0)
+
+
+def test_her_buffer_with_aim_reward_relabels_every_sampled_reward():
+    from tensordict import TensorDict
+
+    from torchrl_dicurl import AIMLoss, AIMRewardTransform
+    from torchrl_dicurl.modules import AIMPotential
+    from torchrl_dicurl.trainers.builders import make_her_replay_buffer
+
+    aim_loss = AIMLoss(AIMPotential(2))
+    rb = make_her_replay_buffer(AIMRewardTransform(aim_loss), capacity=100, her_ratio=0.5)
+    n = 40
+    done = torch.zeros(n, 1, dtype=torch.bool)
+    done[9::10] = True
+    rb.extend(TensorDict({
+        "observation": torch.randn(n, 6), "achieved_goal": torch.randn(n, 2),
+        "desired_goal": torch.full((n, 2), 8.0),
+        "next": {"achieved_goal": torch.randn(n, 2), "desired_goal": torch.full((n, 2), 8.0),
+                 "reward": torch.full((n, 1), 123.0), "done": done, "terminated": done},
+    }, [n]))
+    batch = rb.sample(32)
+    expected = aim_loss.reward(batch["next", "achieved_goal"], batch["desired_goal"])
+    torch.testing.assert_close(batch["next", "reward"], expected)  # relabelled and not
+    assert (batch["desired_goal"] != 8.0).any()  # HER did relabel part of the batch

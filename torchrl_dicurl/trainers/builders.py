@@ -17,6 +17,8 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 from torchrl.record.loggers import Logger, generate_exp_name, get_logger
 
+from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
+
 OBSERVATION_KEY = "observation"
 GOAL_KEY = "desired_goal"
 
@@ -124,15 +126,20 @@ def make_sac_loss(
 
 
 def make_her_replay_buffer(
-    reward_fn: Callable[[TensorDictBase], torch.Tensor],
+    reward: Callable[[TensorDictBase], torch.Tensor] | AIMRewardTransform,
     *,
     capacity: int = 1_000_000,
     her_ratio: float = 0.8,
 ) -> HERReplayBuffer:
     """TorchRL's HER buffer with the "future" strategy; rewards are recomputed on relabel.
 
+    TorchRL applies buffer transforms before HER relabels, so an AIM reward needs both
+    places: given an :class:`~torchrl_dicurl.transforms.AIMRewardTransform`, this uses its
+    ``reward_fn`` for the relabelled share *and* appends it to the buffer for the rest.
+
     Args:
-        reward_fn: reward of a relabelled transition (the AIM reward or the sparse reward).
+        reward: reward of a relabelled transition (e.g. the sparse reward), or an
+            ``AIMRewardTransform`` that gives every sampled transition the current AIM reward.
         capacity: number of transitions kept.
         her_ratio: fraction of each batch relabelled with a future achieved goal.
 
@@ -144,13 +151,17 @@ def make_her_replay_buffer(
         >>> rb.her_ratio
         0.8
     """
-    return HERReplayBuffer(
-        reward_fn,
+    is_aim = isinstance(reward, AIMRewardTransform)
+    buffer = HERReplayBuffer(
+        reward.reward_fn if is_aim else reward,
         her_ratio=her_ratio,
         strategy="future",
         # no default batch size: SAC, AIM and the curriculum each sample their own
         storage=LazyTensorStorage(capacity),
     )
+    if is_aim:
+        buffer.append_transform(reward)
+    return buffer
 
 
 def make_logger(kind: str, output_dir: str, exp_name: str | None = None) -> Logger:

@@ -31,6 +31,7 @@ class DiCuRLConfig:
     total_steps: int = 100_000
     output_dir: str = "outputs/dicurl"
     device: str = "cpu"
+    num_threads: int | None = None  # torch intra-op threads; 1 lets seeds run side by side
     progress_bar: bool = True
     logger: str = "csv"  # csv | tensorboard | wandb
     checkpoint_every_steps: int = 5_000

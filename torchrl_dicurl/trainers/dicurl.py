@@ -90,16 +90,13 @@ def _env_kwargs(cfg: DiCuRLConfig) -> dict[str, Any]:
     return kwargs
 
 
-def _reward_fn(cfg: DiCuRLConfig, aim_loss: AIMLoss):
-    """Reward of a (relabelled) replay transition: AIM (Sec. 3.3) or the sparse maze reward."""
+def _replay_reward(cfg: DiCuRLConfig, aim_loss: AIMLoss):
+    """SAC's reward of a replay transition: AIM (Sec. 3.3) or the maze's sparse reward."""
     if cfg.reward == "aim":
-        def aim_reward(td):
-            return aim_loss.reward(td["next", "achieved_goal"], td["desired_goal"]).detach()
-
-        return aim_reward
+        return AIMRewardTransform(aim_loss)
 
     def sparse_reward(td):
-        return sparse_goal_reward(td["next", "achieved_goal"], td["desired_goal"])
+        return sparse_goal_reward(td["next", "achieved_goal"], td["desired_goal"], SUCCESS_DISTANCE)
 
     return sparse_reward
 
@@ -118,6 +115,8 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         ...                    output_dir="/tmp/dicurl-doc")  # doctest: +SKIP
         >>> run = build_run(cfg)  # doctest: +SKIP
     """
+    if cfg.num_threads is not None:
+        torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     output_dir = Path(cfg.output_dir)
@@ -142,10 +141,8 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
 
     aim_loss = AIMLoss(AIMPotential(goal_dim), lambda_=cfg.resolved_aim_lambda)
     replay_buffer = make_her_replay_buffer(
-        _reward_fn(cfg, aim_loss), capacity=cfg.buffer_capacity, her_ratio=cfg.her_ratio
+        _replay_reward(cfg, aim_loss), capacity=cfg.buffer_capacity, her_ratio=cfg.her_ratio
     )
-    if cfg.reward == "aim":
-        replay_buffer.append_transform(AIMRewardTransform(aim_loss))
 
     collector = Collector(
         train_env,

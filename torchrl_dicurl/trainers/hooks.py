@@ -30,18 +30,29 @@ from torchrl_dicurl.trainers.trajectories import TrajectoryPool
 logger = logging.getLogger(__name__)
 
 
-def _sample_storage(replay_buffer: ReplayBuffer, batch_size: int) -> TensorDictBase:
+def sample_stored(replay_buffer: ReplayBuffer, batch_size: int) -> TensorDictBase:
     """Uniform transitions straight from storage: no HER relabelling, no reward transform.
 
     The diffusion loss (Eq. 10) models the states and goals the agent actually visited,
     so it must see stored achieved goals, not relabelled ones.
+
+    Examples:
+        >>> batch = sample_stored(replay_buffer, 700)  # doctest: +SKIP
     """
     storage = replay_buffer.storage
     index = torch.randint(len(storage), (batch_size,))
     return storage[index]
 
 
-def _optimise(loss: LossModule, optimizer: torch.optim.Optimizer, batch: TensorDictBase) -> TensorDictBase:
+def optimizer_step(loss: LossModule, optimizer: torch.optim.Optimizer, batch: TensorDictBase) -> TensorDictBase:
+    """One gradient step on the sum of the ``loss_*`` entries (TorchRL's convention).
+
+    Returns:
+        The loss module's output, detached (losses and diagnostics).
+
+    Examples:
+        >>> losses = optimizer_step(aim_loss, aim_optimizer, replay_buffer.sample(512))  # doctest: +SKIP
+    """
     losses = loss(batch)
     total = sum(value for key, value in losses.items() if key.startswith("loss_"))
     optimizer.zero_grad(set_to_none=True)
@@ -159,7 +170,7 @@ class CurriculumHook(TrainerHookBase):
         start = time.perf_counter()
         losses = None
         for _ in range(self.iterations):
-            losses = _optimise(self.loss, self.optimizer, _sample_storage(self.replay_buffer, self.batch_size))
+            losses = optimizer_step(self.loss, self.optimizer, sample_stored(self.replay_buffer, self.batch_size))
         self._refresh_proposer()
         self.updates += 1
         self._record_goals()
@@ -264,7 +275,7 @@ class AIMHook(TrainerHookBase):
     def update(self) -> dict[str, float]:
         """``iterations`` steps of Eq. 4 on replay samples."""
         for _ in range(self.iterations):
-            losses = _optimise(self.loss, self.optimizer, self.replay_buffer.sample(self.batch_size))
+            losses = optimizer_step(self.loss, self.optimizer, self.replay_buffer.sample(self.batch_size))
         self.last_metrics = {f"aim/{k}": float(v) for k, v in losses.items() if v.numel() == 1}
         return self.last_metrics
 

@@ -5,6 +5,7 @@ import logging
 from collections.abc import Sequence
 
 import torch
+from torch import Tensor
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.envs.transforms import Transform
@@ -79,16 +80,24 @@ class AIMRewardTransform(Transform):
         super().__init__(in_keys=list(in_keys), out_keys=list(out_keys))
         self.aim_loss = aim_loss
 
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """Overwrites the reward of a sampled batch with the current AIM reward."""
+    def reward_fn(self, tensordict: TensorDictBase) -> Tensor:
+        """The current AIM reward of a batch, ``(*B, 1)``, without writing it.
+
+        Usable as :class:`~torchrl.data.HERReplayBuffer`'s ``reward_fn``: TorchRL applies
+        buffer transforms *before* HER relabels, so relabelled goals need this too.
+        """
         achieved_key, goal_key = self.in_keys
-        (reward_key,) = self.out_keys
         achieved, goal = tensordict.get(achieved_key, None), tensordict.get(goal_key, None)
         for key, value in ((achieved_key, achieved), (goal_key, goal)):
             if value is None:
                 raise KeyError(f"AIMRewardTransform: key {key!r} not found in the batch.")
         with torch.no_grad():
-            reward = self.aim_loss.reward(achieved, goal)
+            return self.aim_loss.reward(achieved, goal)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Overwrites the reward of a sampled batch with the current AIM reward."""
+        (reward_key,) = self.out_keys
+        reward = self.reward_fn(tensordict)
         previous = tensordict.get(reward_key, None)
         if previous is not None:
             reward = reward.reshape(previous.shape).to(previous.dtype)
