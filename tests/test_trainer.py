@@ -197,3 +197,14 @@ def test_her_buffer_with_aim_reward_relabels_every_sampled_reward():
     expected = aim_loss.reward(batch["next", "achieved_goal"], batch["desired_goal"])
     torch.testing.assert_close(batch["next", "reward"], expected)  # relabelled and not
     assert (batch["desired_goal"] != 8.0).any()  # HER did relabel part of the batch
+
+
+def test_aim_hook_updates_the_reward_statistics_used_by_the_replay_buffer(tmp_path):
+    run = build_run(tiny_cfg(tmp_path, total_steps=200, method="sac"))
+    assert run.aim_loss.training  # appending the reward transform to the buffer must not freeze it
+    run.trainer.train()
+    assert run.aim_loss.reward_mean.item() != 0.0 and run.aim_loss.reward_std.item() != 1.0
+    rb = run.trainer._modules["replay_buffer"].replay_buffer
+    batch = rb.sample(16)
+    expected = run.aim_loss.reward(batch["next", "achieved_goal"], batch["desired_goal"])
+    torch.testing.assert_close(batch["next", "reward"], expected)

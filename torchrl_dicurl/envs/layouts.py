@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -257,11 +258,12 @@ SPIRAL_MAZE = MazeSpec(
 MAZES: dict[str, MazeSpec] = {m.name: m for m in (U_MAZE, N_MAZE, SPIRAL_MAZE)}
 
 
-def get_maze(name: str | MazeSpec) -> MazeSpec:
-    """Look a maze up by name (``"PointUMaze"``) or gymnasium id (``"PointUMaze-v0"``).
+def get_maze(name: str | MazeSpec | Any) -> MazeSpec:
+    """Look a maze up by name (``"PointUMaze"``), gymnasium id (``"PointUMaze-v0"``) or env.
 
     Args:
-        name (str or MazeSpec): the maze; a :class:`MazeSpec` is returned as is.
+        name (str, MazeSpec or env): the maze; a :class:`MazeSpec` is returned as is, and
+            a (wrapped) ``PointMazeEnv`` gives its own maze.
 
     Returns:
         The :class:`MazeSpec`.
@@ -275,6 +277,11 @@ def get_maze(name: str | MazeSpec) -> MazeSpec:
     """
     if isinstance(name, MazeSpec):
         return name
+    if not isinstance(name, str):
+        unwrapped = getattr(name, "unwrapped", name)  # a gymnasium env, wrapped or not
+        if isinstance(getattr(unwrapped, "maze", None), MazeSpec):
+            return unwrapped.maze
+        raise TypeError(f"expected a maze name, a MazeSpec or a PointMazeEnv, got {type(name).__name__}")
     key = name[: -len("-v0")] if isinstance(name, str) and name.endswith("-v0") else name
     if key not in MAZES:
         raise ValueError(f"Unknown maze {name!r}; known mazes: {', '.join(MAZES)}")

@@ -274,6 +274,7 @@ class AIMHook(TrainerHookBase):
 
     def update(self) -> dict[str, float]:
         """``iterations`` steps of Eq. 4 on replay samples."""
+        self.loss.train()  # the reward statistics (mu, sigma) update in training mode only
         for _ in range(self.iterations):
             losses = optimizer_step(self.loss, self.optimizer, self.replay_buffer.sample(self.batch_size))
         self.last_metrics = {f"aim/{k}": float(v) for k, v in losses.items() if v.numel() == 1}

@@ -78,7 +78,10 @@ class AIMRewardTransform(Transform):
                 f"out_keys=(reward,), got {in_keys=} and {out_keys=}."
             )
         super().__init__(in_keys=list(in_keys), out_keys=list(out_keys))
-        self.aim_loss = aim_loss
+        # A reference, not a submodule: ReplayBuffer.append_transform calls .eval() on its
+        # transforms, which would switch the shared AIMLoss out of training mode and freeze
+        # its reward statistics (mu, sigma) for good.
+        self.__dict__["aim_loss"] = aim_loss
 
     def reward_fn(self, tensordict: TensorDictBase) -> Tensor:
         """The current AIM reward of a batch, ``(*B, 1)``, without writing it.

@@ -32,9 +32,10 @@ def load_metrics(run_dir: str | Path) -> dict[str, np.ndarray]:
 
 
 def success_band(run_dirs: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean and standard deviation of the success rate across runs, on a common step grid.
+    """Mean and standard deviation of the success rate across runs, at shared eval steps.
 
-    Runs are cut to the shortest one so every point averages the same seeds.
+    Only the evaluation steps present in every run are kept, so every point averages the
+    same seeds at the same step (runs may differ in length or evaluation period).
 
     Returns:
         ``(env_steps, mean, std)``.
@@ -43,9 +44,10 @@ def success_band(run_dirs: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray
         >>> steps, mean, std = success_band(["run_seed0", "run_seed1"])  # doctest: +SKIP
     """
     runs = [load_metrics(d) for d in run_dirs]
-    length = min(len(r["env_steps"]) for r in runs)
-    steps = runs[0]["env_steps"][:length]
-    rates = np.stack([r["success_rate"][:length] for r in runs])
+    steps = runs[0]["env_steps"]
+    for run in runs[1:]:
+        steps = np.intersect1d(steps, run["env_steps"])
+    rates = np.stack([r["success_rate"][np.isin(r["env_steps"], steps)] for r in runs])
     return steps, rates.mean(axis=0), rates.std(axis=0)
 
 

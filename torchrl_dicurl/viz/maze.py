@@ -23,15 +23,6 @@ START_COLOR = "tab:orange"
 GOAL_COLOR = "tab:red"
 
 
-def _as_maze(maze: Any) -> MazeSpec:
-    if isinstance(maze, (str, MazeSpec)):
-        return get_maze(maze)
-    unwrapped = getattr(maze, "unwrapped", maze)  # a gymnasium env, wrapped or not
-    if isinstance(getattr(unwrapped, "maze", None), MazeSpec):
-        return unwrapped.maze
-    raise TypeError(f"expected a maze name, a MazeSpec or a PointMazeEnv, got {type(maze).__name__}")
-
-
 def _as_xy(value: Any, what: str) -> np.ndarray:
     array = np.asarray(value, dtype=np.float64).reshape(-1)
     if array.shape[0] < 2:
@@ -94,7 +85,7 @@ def draw_maze(
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, Rectangle
 
-    spec = _as_maze(maze)
+    spec = get_maze(maze)
     if ax is None:
         _, ax = plt.subplots(figsize=(4, 4 * spec.shape[0] / spec.shape[1]))
     for x, y, hx, hy in wall_boxes(spec):

@@ -1,0 +1,156 @@
+"""The plots of training runs: the CLI, the curriculum and diffusion-chain plots, the AIM / Q maps.
+
+One tiny training run (module-scoped, about 10 s) feeds every test.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+from test_trainer import TINY
+
+from torchrl_dicurl.trainers import DiCuRLConfig, train
+from torchrl_dicurl.viz import (
+    NotARunDirError,
+    check_run_dir,
+    diffusion_chain,
+    group_runs,
+    load_curriculum_goals,
+    load_run,
+    plot_curriculum_goals,
+    plot_diffusion_chain,
+    plot_success_by_env,
+    pool_states,
+    run_maps,
+    write_plots,
+)
+from torchrl_dicurl.viz.__main__ import main
+
+PER_RUN = ("curriculum", "diffusion_chain", "aim_q_maps")
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("viz") / "umaze_seed0"
+    train(DiCuRLConfig(**TINY, total_steps=300, output_dir=str(out)))
+    return out
+
+
+def _copy_results(run_dir: Path, dest: Path, **summary_changes) -> Path:
+    """A checkpoint-less copy of a run's metrics and summary, e.g. to fake another seed."""
+    dest.mkdir(parents=True)
+    shutil.copy(run_dir / "metrics.csv", dest)
+    summary = {**json.loads((run_dir / "summary.json").read_text()), **summary_changes}
+    (dest / "summary.json").write_text(json.dumps(summary))
+    return dest
+
+
+def _snapshot(directory: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(directory)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in directory.rglob("*") if p.is_file()}
+
+
+def test_cli_writes_every_png(run_dir, tmp_path, capsys):
+    out = tmp_path / "plots"
+    written = main([str(run_dir), "--out", str(out), "--resolution", "20", "--dpi", "60"])
+    expected = {"success_curves.png", *(f"umaze_seed0_{kind}.png" for kind in PER_RUN)}
+    assert {p.name for p in written} == expected == {p.name for p in out.iterdir()}
+    assert capsys.readouterr().out.split() == [str(p) for p in written]
+    images = {p.name: mpimg.imread(p) for p in written}
+    for name, image in images.items():
+        assert (out / name).stat().st_size > 0
+        assert image.ndim == 3 and image.shape[2] == 4 and min(image.shape[:2]) > 100, name
+        assert image[..., :3].std() > 0.05, f"{name} is blank"
+    height, width = images["umaze_seed0_diffusion_chain.png"].shape[:2]
+    assert width > 2 * height  # 11 panels, 6 per row
+    height, width = images["umaze_seed0_aim_q_maps.png"].shape[:2]
+    assert width > 1.5 * height  # AIM and Q side by side
+
+
+def test_cli_help_runs_as_a_module():
+    result = subprocess.run([sys.executable, "-m", "torchrl_dicurl.viz", "--help"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "RUN_DIR" in result.stdout and "--out PLOTS_DIR" in result.stdout
+
+
+def test_maps_are_finite_on_the_goal_grid(run_dir):
+    with load_run(run_dir) as run:
+        maps = run_maps(run, resolution=9)
+        maze = run.train_env.base_env._env.unwrapped
+    assert set(maps) == {"aim", "q"}
+    for name, (X, Y, Z) in maps.items():
+        assert X.shape == Y.shape == Z.shape == (9, 9), name
+        assert np.isfinite(Z).all(), name
+        assert Z.max() > Z.min(), f"{name} map is constant"
+    X, Y, _ = maps["q"]
+    assert (X[0, 0], Y[0, 0], X[-1, -1], Y[-1, -1]) == (*maze.goal_low, *maze.goal_high)
+
+
+def test_curriculum_plot_has_one_point_per_csv_row(run_dir):
+    with (run_dir / "curriculum_goals.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    data = load_curriculum_goals(run_dir)
+    ax = plot_curriculum_goals("PointUMaze", data["goals"], data["env_steps"])
+    (points,) = ax.collections
+    assert len(rows) > 0 and len(points.get_offsets()) == len(rows)
+    np.testing.assert_allclose(points.get_offsets(), [[float(r["goal_0"]), float(r["goal_1"])] for r in rows])
+    np.testing.assert_allclose(points.get_array(), [float(r["env_steps"]) for r in rows])
+
+
+def test_diffusion_chain_runs_from_noise_to_goals(run_dir):
+    with load_run(run_dir) as run:
+        states = pool_states(run.trainer._modules["curriculum"].pool)
+        chain = diffusion_chain(run.diffusion, states, max_states=40)
+        again = diffusion_chain(run.diffusion, states, max_states=40)
+        n_steps, low, high = run.diffusion.n_steps, run.diffusion.goal_low.numpy(), run.diffusion.goal_high.numpy()
+    assert chain.shape == (n_steps + 1, 40, 2) and np.isfinite(chain).all()
+    np.testing.assert_array_equal(chain, again)  # seeded
+    assert ((chain[-1] >= low - 1e-5) & (chain[-1] <= high + 1e-5)).all()  # g_0 in the goal space
+    fig = plot_diffusion_chain("PointUMaze", chain)
+    titles = [ax.get_title() for ax in fig.axes if ax.get_visible()]
+    assert titles == [f"$g_{{{k}}}$" for k in range(n_steps, -1, -1)]
+
+
+def test_loading_a_run_writes_nothing_into_its_dir(run_dir):
+    before = _snapshot(run_dir)
+    with load_run(run_dir) as run:
+        assert run.trainer.collected_frames >= 300
+    assert _snapshot(run_dir) == before
+
+
+def test_success_curves_group_seeds_by_env_and_method(run_dir, tmp_path):
+    dirs = [
+        _copy_results(run_dir, tmp_path / "a" / "run"),
+        _copy_results(run_dir, tmp_path / "b" / "run", seed=1),
+        _copy_results(run_dir, tmp_path / "c" / "run", method="sac"),
+    ]
+    assert group_runs(dirs) == {("PointUMaze", "dicurl"): dirs[:2], ("PointUMaze", "sac"): dirs[2:]}
+    (ax,) = plot_success_by_env(dirs).axes
+    assert [line.get_label() for line in ax.get_lines()] == ["dicurl (2 seeds)", "sac (1 seeds)"]
+    written = write_plots(dirs, tmp_path / "plots", dpi=40)  # no checkpoints, no curriculum file
+    assert [p.name for p in written] == ["success_curves.png"]
+
+
+@pytest.mark.parametrize("make", ["missing", "empty", "metrics_only"])
+def test_not_a_run_dir_gives_a_clear_error(tmp_path, capsys, make):
+    bad = tmp_path / "bad"
+    if make != "missing":
+        bad.mkdir()
+    if make == "metrics_only":
+        (bad / "metrics.csv").write_text("env_steps,success_rate\n100,0.0\n")
+    message = "is not a directory" if make == "missing" else "is not a training run dir: no summary.json"
+    with pytest.raises(NotARunDirError, match=message):
+        check_run_dir(bad)
+    with pytest.raises(SystemExit) as exit_info:
+        main([str(bad), "--out", str(tmp_path / "plots")])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "plots").exists()

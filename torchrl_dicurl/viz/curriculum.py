@@ -1,0 +1,199 @@
+"""Curriculum goals over the maze: along training (paper Figs. 3, 7-9) and along the
+reverse diffusion chain ``g_N, ..., g_0`` (Figs. 2, 10, 12, 14).
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+from matplotlib.axes import Axes
+from matplotlib.colors import to_hex
+from matplotlib.figure import Figure
+
+from torchrl_dicurl.modules.diffusion import GoalDiffusion
+from torchrl_dicurl.trainers.trajectories import TrajectoryPool
+from torchrl_dicurl.viz.maze import draw_maze
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "diffusion_chain",
+    "load_curriculum_goals",
+    "plot_curriculum_goals",
+    "plot_diffusion_chain",
+    "pool_states",
+]
+
+# the paper's curriculum figures run from red (early) to purple (late)
+TRAINING_CMAP = "rainbow_r"
+CHAIN_CMAP = "plasma"
+
+
+def load_curriculum_goals(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """Reads a run's ``curriculum_goals.csv`` (one row per pooled goal per update).
+
+    Args:
+        run_dir: a training run's output directory (method ``dicurl`` or ``dicurl_st``).
+
+    Returns:
+        ``{"env_steps": (n,), "update": (n,), "goals": (n, goal_dim)}``.
+
+    Raises:
+        FileNotFoundError: the run wrote no curriculum goals.
+
+    Examples:
+        >>> import tempfile, pathlib
+        >>> d = pathlib.Path(tempfile.mkdtemp())
+        >>> _ = (d / "curriculum_goals.csv").write_text(
+        ...     "env_steps,update,goal_0,goal_1\\n100,1,0.5,1.0\\n200,2,2.0,3.0\\n")
+        >>> data = load_curriculum_goals(d)
+        >>> data["goals"].shape, data["env_steps"].tolist()
+        ((2, 2), [100.0, 200.0])
+    """
+    path = Path(run_dir) / "curriculum_goals.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"no curriculum_goals.csv in {run_dir}: only dicurl / dicurl_st runs write one")
+    data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
+    goal_columns = sorted((n for n in data.dtype.names if n.startswith("goal_")), key=lambda n: int(n[5:]))
+    return {
+        "env_steps": np.asarray(data["env_steps"], dtype=float),
+        "update": np.asarray(data["update"], dtype=float),
+        "goals": np.stack([np.asarray(data[n], dtype=float) for n in goal_columns], axis=-1),
+    }
+
+
+def plot_curriculum_goals(
+    maze: Any,
+    goals: Any,
+    env_steps: Any,
+    ax: Axes | None = None,
+    *,
+    title: str | None = None,
+    point_size: float = 10.0,
+) -> Axes:
+    """Draws curriculum goals over the maze, coloured by when they were proposed (Fig. 3).
+
+    Args:
+        maze: a maze name, ``MazeSpec`` or ``PointMazeEnv`` (see :func:`draw_maze`).
+        goals: ``(n, 2)`` curriculum goals.
+        env_steps: ``(n,)`` env steps at the curriculum update of each goal.
+        ax: axes to draw on; a new figure if omitted.
+        title: axes title; the maze name when ``None``.
+        point_size: marker size.
+
+    Returns:
+        The axes; the goals are its only scatter collection.
+
+    Examples:
+        >>> import numpy as np
+        >>> goals = np.random.default_rng(0).uniform(-2, 10, size=(30, 2))
+        >>> ax = plot_curriculum_goals("PointUMaze", goals, np.repeat([1e3, 2e3, 3e3], 10))
+        >>> len(ax.collections[0].get_offsets())
+        30
+    """
+    return draw_maze(
+        maze, ax, points=goals, values=env_steps, cmap=TRAINING_CMAP, point_size=point_size,
+        colorbar=True, colorbar_label="env steps", title=title,
+    )
+
+
+def pool_states(pool: TrajectoryPool) -> torch.Tensor:
+    """Every state of the pooled episodes, unpadded, as ``(n, state_dim)``.
+
+    Examples:
+        >>> states = pool_states(run.trainer._modules["curriculum"].pool)  # doctest: +SKIP
+    """
+    if not len(pool):
+        raise RuntimeError("the trajectory pool is empty: no episode has finished yet")
+    return torch.cat(list(pool.episodes))
+
+
+@torch.no_grad()
+def diffusion_chain(diffusion: GoalDiffusion, states: torch.Tensor, *, max_states: int = 500,
+                    seed: int = 0) -> np.ndarray:
+    """Samples the reverse chain ``g_N, ..., g_0`` conditioned on (up to ``max_states``) states.
+
+    Args:
+        diffusion: the trained goal diffusion model.
+        states: ``(n, state_dim)`` conditioning states, e.g. :func:`pool_states`.
+        max_states: at most this many states, drawn without replacement, are used.
+        seed: seed of the subsample and of the diffusion noise.
+
+    Returns:
+        ``(N + 1, min(n, max_states), goal_dim)``, ordered ``g_N, ..., g_0`` (Eq. 7).
+
+    Examples:
+        >>> import torch
+        >>> from torchrl_dicurl.modules import GoalDenoiser, GoalDiffusion
+        >>> diffusion = GoalDiffusion(GoalDenoiser(2, 6, hidden_dim=16), n_steps=5)
+        >>> diffusion_chain(diffusion, torch.randn(40, 6), max_states=32).shape
+        (6, 32, 2)
+    """
+    generator = torch.Generator().manual_seed(seed)
+    states = states.reshape(-1, states.shape[-1]).float()
+    if len(states) > max_states:
+        states = states[torch.randperm(len(states), generator=generator)[:max_states]]
+    device_states = states.to(diffusion.betas.device)
+    _, chain = diffusion.sample(device_states, return_chain=True, generator=_like(generator, device_states))
+    return chain.cpu().numpy()
+
+
+def _like(generator: torch.Generator, tensor: torch.Tensor) -> torch.Generator:
+    """A generator on ``tensor``'s device, seeded from ``generator``."""
+    if tensor.device.type == "cpu":
+        return generator
+    seed = int(torch.randint(2**62, (), generator=generator))
+    return torch.Generator(device=tensor.device).manual_seed(seed)
+
+
+def plot_diffusion_chain(
+    maze: Any,
+    chain: Any,
+    *,
+    ncols: int = 6,
+    panel_size: float = 2.4,
+    point_size: float = 4.0,
+    title: str | None = None,
+) -> Figure:
+    """One maze panel per reverse-diffusion step, ``g_N`` (noise) to ``g_0`` (Figs. 2, 10).
+
+    Args:
+        maze: a maze name, ``MazeSpec`` or ``PointMazeEnv``.
+        chain: ``(N + 1, n, 2)`` goals ordered ``g_N, ..., g_0`` (:func:`diffusion_chain`).
+        ncols: panels per row.
+        panel_size: inches per panel.
+        point_size: marker size.
+        title: figure title.
+
+    Returns:
+        The figure; its first ``N + 1`` axes are the panels, titled ``g_k``.
+
+    Examples:
+        >>> import numpy as np
+        >>> chain = np.random.default_rng(0).normal(size=(4, 50, 2))
+        >>> fig = plot_diffusion_chain("PointUMaze", chain)
+        >>> [ax.get_title() for ax in fig.axes if ax.get_visible()]
+        ['$g_{3}$', '$g_{2}$', '$g_{1}$', '$g_{0}$']
+    """
+    chain = np.asarray(chain, dtype=np.float64)
+    n_panels = chain.shape[0]
+    ncols = min(ncols, n_panels)
+    nrows = -(-n_panels // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_size * ncols, panel_size * nrows + 0.4),
+                             squeeze=False, layout="constrained")
+    colors = plt.get_cmap(CHAIN_CMAP)(np.linspace(0.0, 0.85, n_panels))
+    for i, ax in enumerate(axes.flat):
+        if i >= n_panels:
+            ax.set_visible(False)
+            continue
+        k = n_panels - 1 - i
+        draw_maze(maze, ax, points=chain[i], point_color=to_hex(colors[i]), point_size=point_size, title=f"$g_{{{k}}}$")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if title:
+        fig.suptitle(title)
+    return fig

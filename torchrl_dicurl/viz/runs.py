@@ -1,0 +1,169 @@
+"""Reading training run directories for the plots: summaries, checkpoints, trained modules.
+
+A run directory is what :func:`torchrl_dicurl.trainers.train` writes: ``metrics.csv``,
+``summary.json`` (with the run's ``config``), ``checkpoints/checkpoint-*/`` and, for the
+curriculum methods, ``curriculum_goals.csv``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import tempfile
+from collections import defaultdict
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from torchrl.checkpoint import CheckpointRotation
+
+from torchrl_dicurl.trainers.config import DiCuRLConfig
+from torchrl_dicurl.trainers.dicurl import DiCuRLRun, build_run
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "NotARunDirError",
+    "check_run_dir",
+    "group_runs",
+    "latest_checkpoint",
+    "load_run",
+    "load_summary",
+    "run_names",
+]
+
+REQUIRED_FILES = ("summary.json", "metrics.csv")
+
+
+class NotARunDirError(FileNotFoundError):
+    """A directory lacks the files a finished training run writes."""
+
+
+def check_run_dir(run_dir: str | Path) -> Path:
+    """Checks that ``run_dir`` holds a finished run's ``summary.json`` and ``metrics.csv``.
+
+    Args:
+        run_dir: the directory to check.
+
+    Returns:
+        ``run_dir`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        NotARunDirError: it is not a directory or misses one of the files.
+
+    Examples:
+        >>> check_run_dir("/nonexistent")
+        Traceback (most recent call last):
+        ...
+        torchrl_dicurl.viz.runs.NotARunDirError: /nonexistent is not a directory
+    """
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise NotARunDirError(f"{path} is not a directory")
+    missing = [name for name in REQUIRED_FILES if not (path / name).is_file()]
+    if missing:
+        raise NotARunDirError(
+            f"{path} is not a training run dir: no {' or '.join(missing)} "
+            "(torchrl_dicurl.trainers.train writes them; summary.json appears when a run finishes)"
+        )
+    return path
+
+
+def load_summary(run_dir: str | Path) -> dict[str, Any]:
+    """The run's ``summary.json`` (``env``, ``method``, ``seed``, ``config``, results).
+
+    Examples:
+        >>> load_summary("runs/umaze_seed0")["method"]  # doctest: +SKIP
+        'dicurl'
+    """
+    return json.loads((check_run_dir(run_dir) / "summary.json").read_text())
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path | None:
+    """The newest ``checkpoints/checkpoint-*`` folder of a run, or ``None``.
+
+    Examples:
+        >>> latest_checkpoint("/tmp") is None
+        True
+    """
+    checkpoints = Path(run_dir) / "checkpoints"
+    if not checkpoints.is_dir():
+        return None
+    return CheckpointRotation(checkpoints, keep_last=1).latest()
+
+
+def _config(summary: dict[str, Any], output_dir: str, device: str) -> DiCuRLConfig:
+    known = {field.name for field in dataclasses.fields(DiCuRLConfig)}
+    unknown = sorted(set(summary["config"]) - known)
+    if unknown:
+        logger.warning("ignoring config fields this version does not know: %s", unknown)
+    values = {k: v for k, v in summary["config"].items() if k in known}
+    return DiCuRLConfig(**{**values, "output_dir": output_dir, "device": device, "progress_bar": False})
+
+
+@contextmanager
+def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[DiCuRLRun]:
+    """Rebuilds a run from its ``summary.json`` and loads its newest checkpoint.
+
+    The run is built in a scratch directory and the checkpoint is read from ``run_dir``,
+    so nothing in ``run_dir`` is written: resuming *in* ``run_dir`` would cut
+    ``metrics.csv`` and ``curriculum_goals.csv`` back to the checkpoint's step. As in
+    training, building seeds torch's and numpy's global RNGs with the run's seed and loading
+    restores the checkpoint's RNG state.
+
+    Args:
+        run_dir: a finished training run's output directory with a checkpoint.
+        device: where to build the modules. Defaults to ``"cpu"``.
+
+    Yields:
+        The :class:`~torchrl_dicurl.trainers.DiCuRLRun` with trained modules
+        (``run.diffusion``, ``run.aim_loss``, ``run.trainer.loss_module``, ...).
+
+    Raises:
+        NotARunDirError: ``run_dir`` is not a run dir or has no checkpoint.
+
+    Examples:
+        >>> with load_run("runs/umaze_seed0") as run:  # doctest: +SKIP
+        ...     goals = run.diffusion.sample(states)
+    """
+    summary = load_summary(run_dir)
+    checkpoint = latest_checkpoint(run_dir)
+    if checkpoint is None:
+        raise NotARunDirError(f"{run_dir} has no checkpoints/checkpoint-* folder to load modules from")
+    with tempfile.TemporaryDirectory(prefix="dicurl-viz-") as scratch:
+        run = build_run(_config(summary, scratch, device))
+        run.trainer.load_from_file(checkpoint)
+        logger.info("loaded %s at %d env steps", checkpoint, run.trainer.collected_frames)
+        yield run
+
+
+def group_runs(run_dirs: Sequence[str | Path]) -> dict[tuple[str, str], list[Path]]:
+    """Groups run dirs by ``(env, method)`` read from their ``summary.json``.
+
+    Examples:
+        >>> group_runs(["runs/u0", "runs/u1", "runs/n0"])  # doctest: +SKIP
+        {('PointUMaze', 'dicurl'): [PosixPath('runs/u0'), PosixPath('runs/u1')], ...}
+    """
+    groups: dict[tuple[str, str], list[Path]] = defaultdict(list)
+    for run_dir in run_dirs:
+        summary = load_summary(run_dir)
+        groups[(summary["env"], summary["method"])].append(Path(run_dir))
+    return dict(groups)
+
+
+def run_names(run_dirs: Sequence[str | Path]) -> list[str]:
+    """Unique file-name prefixes for run dirs: the folder name, with parents if needed.
+
+    Examples:
+        >>> run_names(["runs/u/seed0", "runs/n/seed0", "runs/u/seed1"])
+        ['u_seed0', 'n_seed0', 'u_seed1']
+        >>> run_names(["a/x", "b/y"])
+        ['x', 'y']
+    """
+    parts = [Path(d).resolve().parts for d in run_dirs]
+    for depth in range(1, max(len(p) for p in parts) + 1):
+        names = ["_".join(p[-depth:]).lstrip("/_") for p in parts]
+        if len(set(names)) == len(names):
+            return names
+    return [f"{name}_{i}" for i, name in enumerate(names)]
