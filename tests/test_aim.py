@@ -1,16 +1,11 @@
 """Tests of the AIM potential, the AIM loss (paper Eq. 4) and the replay-buffer reward."""
 from __future__ import annotations
 
-import doctest
-
 import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 
-import torchrl_dicurl.modules.aim as potential_module
-import torchrl_dicurl.objectives.aim as loss_module
-import torchrl_dicurl.transforms.aim_reward as transform_module
 from torchrl_dicurl.modules import AIMPotential
 from torchrl_dicurl.objectives import AIMLoss
 from torchrl_dicurl.transforms import AIMRewardTransform
@@ -18,15 +13,6 @@ from torchrl_dicurl.transforms import AIMRewardTransform
 GOAL_DIM = 2
 START, GOAL = torch.tensor([0.0, 0.0]), torch.tensor([2.0, 1.0])
 STEP = 0.1
-
-
-@pytest.fixture(autouse=True, scope="module")
-def single_thread():
-    """Small tensors run faster on one thread; on a busy 2-core machine, much faster."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 def transitions(n: int) -> TensorDict:
@@ -50,12 +36,6 @@ def transitions(n: int) -> TensorDict:
 def make_loss(**kwargs) -> AIMLoss:
     torch.manual_seed(0)
     return AIMLoss(AIMPotential(GOAL_DIM), **kwargs)
-
-
-@pytest.mark.parametrize("module", [potential_module, loss_module, transform_module])
-def test_docstring_examples_run(module):
-    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
 
 
 def test_potential_is_the_ensemble_mean():

@@ -1,13 +1,11 @@
 """Tests of the goal diffusion model (paper Eq. 5-10, 19-20)."""
 from __future__ import annotations
 
-import doctest
 import math
 
 import pytest
 import torch
 
-import torchrl_dicurl.modules.diffusion as diffusion_module
 from torchrl_dicurl.modules import (
     GoalDenoiser,
     GoalDiffusion,
@@ -19,24 +17,10 @@ from torchrl_dicurl.modules import (
 GOAL_DIM, STATE_DIM = 2, 4
 
 
-@pytest.fixture(autouse=True, scope="module")
-def single_thread():
-    """Small tensors run faster on one thread; on a busy 2-core machine, much faster."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def make_diffusion(n_steps: int = 10, hidden_dim: int = 32, **kwargs) -> GoalDiffusion:
     torch.manual_seed(0)
     denoiser = GoalDenoiser(GOAL_DIM, STATE_DIM, hidden_dim=hidden_dim)
     return GoalDiffusion(denoiser, n_steps=n_steps, **kwargs)
-
-
-def test_docstring_examples_run():
-    result = doctest.testmod(diffusion_module, optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
 
 
 # ---------------------------------------------------------------- schedules

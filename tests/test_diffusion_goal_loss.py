@@ -1,7 +1,6 @@
 """Tests of the diffusion curriculum-goal loss (paper Eq. 11)."""
 from __future__ import annotations
 
-import doctest
 
 import pytest
 import torch
@@ -11,21 +10,11 @@ from torch import nn
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss
 
-import torchrl_dicurl.objectives.diffusion_goal as loss_module
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
 
 OBS_DIM, GOAL_DIM, ACT_DIM, BATCH, N_STEPS = 6, 2, 2, 32, 10
 TARGET = torch.tensor([1.5, -1.0])
-
-
-@pytest.fixture(autouse=True, scope="module")
-def single_thread():
-    """Small tensors run faster on one thread; on a busy 2-core machine, much faster."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 class ToyQ(nn.Module):
@@ -90,11 +79,6 @@ def make_batch(n: int = BATCH) -> TensorDict:
 
 def sac_and_aim_params(loss_fn: DiffusionGoalLoss) -> list[torch.Tensor]:
     return [*loss_fn.sac_loss.parameters(), *loss_fn.aim_loss.parameters()]
-
-
-def test_docstring_example_runs():
-    result = doctest.testmod(loss_module, optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
 
 
 def test_outputs_are_finite_and_sum_to_eq11():

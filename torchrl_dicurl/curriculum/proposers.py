@@ -27,6 +27,7 @@ import torch
 from torch import nn, Tensor
 
 from torchrl_dicurl.curriculum.selection import CostFn, SelectionResult, select_curriculum_goals
+from torchrl_dicurl.modules.diffusion import goal_bounds
 
 logger = logging.getLogger(__name__)
 
@@ -119,19 +120,10 @@ class _PoolGoalProposer(GoalProposer):
         self.register_buffer("pool_size", torch.zeros((), dtype=torch.long))
 
     def _register_bounds(self, goal_low: Bound, goal_high: Bound) -> None:
-        if goal_low is None and goal_high is None:
+        if goal_low is None and goal_high is None:  # default: the diffusion model's clamp
             goal_low = getattr(self.diffusion, "goal_low", None)
             goal_high = getattr(self.diffusion, "goal_high", None)
-        if (goal_low is None) != (goal_high is None):
-            raise ValueError("give both goal_low and goal_high, or neither.")
-        if goal_low is None:
-            self.register_buffer("goal_low", None)
-            self.register_buffer("goal_high", None)
-            return
-        low = torch.as_tensor(goal_low, dtype=torch.float32).expand(self.goal_dim).clone()
-        high = torch.as_tensor(goal_high, dtype=torch.float32).expand(self.goal_dim).clone()
-        if not (low <= high).all():
-            raise ValueError(f"need goal_low <= goal_high, got {low.tolist()} and {high.tolist()}.")
+        low, high = goal_bounds(goal_low, goal_high, self.goal_dim)
         self.register_buffer("goal_low", low)
         self.register_buffer("goal_high", high)
 

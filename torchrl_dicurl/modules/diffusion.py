@@ -22,6 +22,7 @@ import contextlib
 import logging
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 from torch import nn, Tensor
@@ -96,6 +97,29 @@ _SCHEDULES = {"vp": vp_beta_schedule, "linear": linear_beta_schedule}
 def _check_n_steps(n_steps: int) -> None:
     if int(n_steps) != n_steps or n_steps < 1:
         raise ValueError(f"n_steps must be a positive integer, got {n_steps}.")
+
+
+def goal_bounds(goal_low: Any, goal_high: Any, goal_dim: int) -> tuple[Tensor | None, Tensor | None]:
+    """Goal-space bounds as two float tensors of shape ``(goal_dim,)``, or ``(None, None)``.
+
+    Scalars broadcast to every goal dimension.
+
+    Raises:
+        ValueError: only one bound is given, or ``goal_low > goal_high`` somewhere.
+
+    Examples:
+        >>> goal_bounds(-2.0, [10.0, 18.0], 2)
+        (tensor([-2., -2.]), tensor([10., 18.]))
+    """
+    if (goal_low is None) != (goal_high is None):
+        raise ValueError("give both goal_low and goal_high, or neither.")
+    if goal_low is None:
+        return None, None
+    low = torch.as_tensor(goal_low, dtype=torch.float32).expand(goal_dim).clone()
+    high = torch.as_tensor(goal_high, dtype=torch.float32).expand(goal_dim).clone()
+    if not (low <= high).all():
+        raise ValueError(f"need goal_low <= goal_high, got {low.tolist()} and {high.tolist()}.")
+    return low, high
 
 
 class SinusoidalTimeEmbedding(nn.Module):
@@ -249,7 +273,9 @@ class GoalDiffusion(nn.Module):
         self.schedule = schedule
         self.clip_denoised = clip_denoised
         self._register_schedule(_SCHEDULES[schedule](self.n_steps))
-        self._register_bounds(goal_low, goal_high)
+        low, high = goal_bounds(goal_low, goal_high, self.goal_dim)
+        self.register_buffer("goal_low", low)
+        self.register_buffer("goal_high", high)
 
     # ------------------------------------------------------------------ buffers
     def _register_schedule(self, betas: Tensor) -> None:
@@ -275,20 +301,6 @@ class GoalDiffusion(nn.Module):
         }
         for name, value in buffers.items():
             self.register_buffer(name, value.float())
-
-    def _register_bounds(self, goal_low, goal_high) -> None:
-        if (goal_low is None) != (goal_high is None):
-            raise ValueError("give both goal_low and goal_high, or neither.")
-        if goal_low is None:
-            self.register_buffer("goal_low", None)
-            self.register_buffer("goal_high", None)
-            return
-        low = torch.as_tensor(goal_low, dtype=torch.float32).expand(self.goal_dim).clone()
-        high = torch.as_tensor(goal_high, dtype=torch.float32).expand(self.goal_dim).clone()
-        if not (low < high).all():
-            raise ValueError(f"need goal_low < goal_high, got {low.tolist()} and {high.tolist()}.")
-        self.register_buffer("goal_low", low)
-        self.register_buffer("goal_high", high)
 
     def _at(self, buffer: Tensor, k: Tensor) -> Tensor:
         """``buffer[k - 1]`` shaped ``(*k.shape, 1)`` to broadcast over the goal dimension."""

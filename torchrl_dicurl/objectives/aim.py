@@ -12,6 +12,7 @@ from torch.func import functional_call
 from torchrl.objectives.common import LossModule
 
 from torchrl_dicurl.modules.aim import AIMPotential
+from torchrl_dicurl.objectives.common import get_required
 
 logger = logging.getLogger(__name__)
 
@@ -111,14 +112,7 @@ class AIMLoss(LossModule):
         pass
 
     def _get(self, tensordict: TensorDictBase, name: str) -> Tensor:
-        key = getattr(self.tensor_keys, name)
-        value = tensordict.get(key, None)
-        if value is None:
-            raise ValueError(
-                f"AIMLoss: key {key!r} ({name}) is missing from the input tensordict; "
-                f"change it with set_keys({name}=...)."
-            )
-        return value
+        return get_required(self, tensordict, name)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Computes Eq. 4 on a batch of transitions and refreshes the reward statistics.

@@ -14,6 +14,7 @@ from torchrl.objectives.common import LossModule
 
 from torchrl_dicurl.modules.diffusion import GoalDiffusion
 from torchrl_dicurl.objectives.aim import AIMLoss
+from torchrl_dicurl.objectives.common import get_required
 
 if TYPE_CHECKING:
     from torchrl.objectives import SACLoss
@@ -164,15 +165,7 @@ class DiffusionGoalLoss(LossModule):
 
     # ----------------------------------------------------------------- inputs
     def _get(self, tensordict: TensorDictBase, name: str) -> Tensor:
-        key = getattr(self.tensor_keys, name)
-        value = tensordict.get(key, None)
-        if value is None:
-            raise ValueError(
-                f"DiffusionGoalLoss: key {key!r} ({name}) is missing from the input "
-                f"tensordict (keys: {list(tensordict.keys(True, True))}); "
-                f"change it with set_keys({name}=...)."
-            )
-        return value
+        return get_required(self, tensordict, name)
 
     def _check_goal(self, name: str, goal: Tensor, state: Tensor) -> None:
         expected = (*state.shape[:-1], self.diffusion.goal_dim)

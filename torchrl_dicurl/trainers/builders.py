@@ -109,7 +109,7 @@ def make_sac_loss(
         >>> from torchrl_dicurl.envs import make_env
         >>> actor, qvalue = make_sac_networks(make_env("PointUMaze"), hidden_dim=32)
         >>> loss, updater = make_sac_loss(actor, qvalue)
-        >>> loss.target_entropy
+        >>> float(loss.target_entropy)  # -|A|
         -2.0
     """
     loss = SACLoss(

@@ -1,0 +1,485 @@
+"""Sample efficiency: the paper's Tables 2 and 4 (env steps to test success 1.0 and 0.3).
+
+Two subcommands, one for each end of the benchmark:
+
+    python benchmarks/sample_efficiency.py run --methods dicurl sac --envs PointUMaze --seeds 0 1 2 --root runs/se
+    python benchmarks/sample_efficiency.py table runs/se --out benchmarks/results/sample_efficiency
+
+``run`` launches the method x env x seed grid as one Hydra multirun of
+``examples/train_dicurl.py`` (Hydra's joblib launcher on this machine, its submitit launcher on
+SLURM); job ``(env, method, seed)`` writes into ``ROOT/<env>/<method>/seed<seed>``, and running
+the same command again resumes every unfinished job from its checkpoint. ``table`` reads the
+finished runs' ``summary.json`` and writes Table 2 and Table 4 with the paper's numbers beside
+ours, the per-seed table and the success curves (Markdown, CSV and PNG).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import importlib.util
+import logging
+import shlex
+import statistics
+import subprocess
+import sys
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from paper_numbers import ENVS, METHOD_TO_PAPER, NOTES, PAPER_BUDGET, PAPER_SEEDS, PAPER_STEPS_TO_SUCCESS, PAPER_TABLE
+
+logger = logging.getLogger(__name__)
+
+REPO = Path(__file__).resolve().parents[1]
+TRAIN_SCRIPT = REPO / "examples" / "train_dicurl.py"
+RUN_LAYOUT = "${env}/${method}/seed${seed}"
+"""Hydra interpolation of one job's folder under the sweep root."""
+
+LAUNCHERS = {"joblib": "joblib", "slurm": "dicurl_slurm"}
+"""``--launcher`` choice -> ``hydra/launcher`` config (``dicurl_slurm`` extends ``submitit_slurm``)."""
+
+LAUNCHER_PLUGINS = {"joblib": "hydra_plugins.hydra_joblib_launcher", "slurm": "hydra_plugins.hydra_submitit_launcher"}
+GRID_KEYS = ("method", "env", "seed", "output_dir")
+"""Overrides that ``run`` sets itself from its options."""
+
+LOCAL_DEFAULTS = {"num_threads": "1", "progress_bar": "false"}
+"""Overrides added to local (joblib) grids unless given: seeds share the cores side by side."""
+
+SLURM_DEFAULTS = {"progress_bar": "false"}
+
+THRESHOLDS = (1.0, 0.3)
+"""Success rates of Table 2 and Table 4, in that order."""
+
+METHOD_LABELS = {"dicurl": "DiCuRL", "dicurl_st": "DiCuRL (s_T)", "sac": "SAC", "sac_random_start": "SAC (random start)"}
+
+NOT_RUN = "—"
+
+
+# ----------------------------------------------------------------------------- run
+
+
+def _override_key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def _is_sweep(override: str) -> bool:
+    """Whether a ``key=value`` override sweeps several values (``xi_q=0,10``)."""
+    value = override.split("=", 1)[-1].strip()
+    return "," in value and value[:1] not in "[{'\"" and not value.startswith(("range(", "choice(", "interval("))
+
+
+def check_overrides(overrides: Sequence[str]) -> None:
+    """Refuses pass-through overrides that would clash with the grid's own layout.
+
+    The grid's ``method``, ``env``, ``seed`` and ``output_dir`` come from the options; a
+    second sweep (``xi_q=0,10``) would send two settings of the same (env, method, seed) into
+    one folder, where the second resumes the first's checkpoint: use one ``--root`` per setting.
+
+    Raises:
+        ValueError: an override sets a grid key or sweeps a non-Hydra key.
+
+    Examples:
+        >>> check_overrides(["total_steps=200", "hydra.launcher.n_jobs=2"])
+        >>> check_overrides(["xi_q=0,10"])
+        Traceback (most recent call last):
+        ...
+        ValueError: xi_q=0,10 sweeps several values into the same run folders; run one grid per setting, each with its own --root
+    """
+    for override in overrides:
+        key = _override_key(override)
+        if key in GRID_KEYS:
+            raise ValueError(f"{override}: {key} is set by the grid options (--methods, --envs, --seeds, --root)")
+        if not key.startswith("hydra") and _is_sweep(override):
+            raise ValueError(
+                f"{override} sweeps several values into the same run folders; "
+                "run one grid per setting, each with its own --root"
+            )
+
+
+def _with_defaults(overrides: Sequence[str], defaults: dict[str, str]) -> list[str]:
+    given = {_override_key(o) for o in overrides}
+    return [f"{key}={value}" for key, value in defaults.items() if key not in given] + list(overrides)
+
+
+def sweep_command(
+    methods: Sequence[str],
+    envs: Sequence[str],
+    seeds: Sequence[int],
+    root: str | Path,
+    *,
+    launcher: str = "joblib",
+    n_jobs: int | None = None,
+    overrides: Sequence[str] = (),
+    python: str = sys.executable,
+) -> list[str]:
+    """The Hydra multirun command line of a method x env x seed grid.
+
+    Hydra's own files (``.hydra/``, the job log) go into each run's folder, as for single
+    runs: ``hydra.sweep.dir`` is the root and ``hydra.sweep.subdir`` the same layout as
+    ``output_dir``.
+
+    Args:
+        methods: ``method`` values (``dicurl``, ``sac``, ...).
+        envs: maze names (``PointUMaze``, ...).
+        seeds: seeds of every (env, method).
+        root: the grid's folder; job ``(env, method, seed)`` writes ``root/env/method/seed<seed>``.
+        launcher: ``joblib`` (local processes) or ``slurm`` (submitit).
+        n_jobs: joblib's number of parallel jobs (default: joblib's, one per core).
+        overrides: further Hydra overrides for every job (``total_steps=50000``).
+        python: the interpreter that runs the training script.
+
+    Returns:
+        The argv list; ``shlex.join`` gives the shell line.
+
+    Examples:
+        >>> cmd = sweep_command(["dicurl", "sac"], ["PointUMaze"], [0, 1], "/runs", python="python")
+        >>> cmd[2:6]
+        ['-m', 'method=dicurl,sac', 'env=PointUMaze', 'seed=0,1']
+        >>> cmd[-3]
+        'output_dir=/runs/${env}/${method}/seed${seed}'
+    """
+    if launcher not in LAUNCHERS:
+        raise ValueError(f"launcher must be one of {sorted(LAUNCHERS)}, got {launcher!r}")
+    check_overrides(overrides)
+    root = Path(root)
+    extra = _with_defaults(overrides, LOCAL_DEFAULTS if launcher == "joblib" else SLURM_DEFAULTS)
+    if launcher == "joblib" and n_jobs is not None:
+        extra.insert(0, f"hydra.launcher.n_jobs={n_jobs}")
+    return [
+        python, str(TRAIN_SCRIPT), "-m",
+        f"method={','.join(methods)}",
+        f"env={','.join(envs)}",
+        f"seed={','.join(str(s) for s in seeds)}",
+        f"hydra/launcher={LAUNCHERS[launcher]}",
+        f"hydra.sweep.dir={root}",
+        f"hydra.sweep.subdir={RUN_LAYOUT}",
+        f"output_dir={root}/{RUN_LAYOUT}",
+        *extra,
+    ]
+
+
+def run_grid(args: argparse.Namespace) -> int:
+    """``run`` subcommand: prints the multirun command and, unless ``--dry-run``, runs it."""
+    cmd = sweep_command(args.methods, args.envs, args.seeds, args.root.resolve(), launcher=args.launcher,
+                        n_jobs=args.n_jobs, overrides=args.overrides)
+    print(shlex.join(cmd))
+    if args.dry_run:
+        return 0
+    if importlib.util.find_spec(LAUNCHER_PLUGINS[args.launcher]) is None:
+        raise SystemExit(f"Hydra's {args.launcher} launcher is not installed: pip install -e '.[sweeps]'")
+    return subprocess.run(cmd, cwd=REPO).returncode
+
+
+# ----------------------------------------------------------------------------- table
+
+
+@dataclass
+class StepsStat:
+    """Env steps to a success threshold over the seeds of one (env, method)."""
+
+    seeds: int
+    reached: list[int]
+    budget: int
+
+    @property
+    def mean(self) -> float | None:
+        return statistics.mean(self.reached) if self.reached else None
+
+    @property
+    def std(self) -> float | None:
+        """Population std over the seeds that reached (0 for one seed)."""
+        return statistics.pstdev(self.reached) if self.reached else None
+
+    def text(self) -> str:
+        """``mean +- std``, with how many seeds reached when not all did.
+
+        Examples:
+            >>> StepsStat(3, [1000, 3000, 2000], 5000).text()
+            '2,000 +- 816'
+            >>> StepsStat(3, [1000], 5000).text()
+            '1,000 +- 0 (1 of 3 seeds reached)'
+            >>> StepsStat(2, [], 5000).text()
+            'not reached (0 of 2 seeds in 5,000 steps)'
+        """
+        if not self.reached:
+            return f"not reached (0 of {self.seeds} seeds in {self.budget:,} steps)"
+        value = f"{self.mean:,.0f} +- {self.std:,.0f}"
+        if len(self.reached) < self.seeds:
+            value += f" ({len(self.reached)} of {self.seeds} seeds reached)"
+        return value
+
+
+def steps_stat(summaries: Sequence[dict[str, Any]], threshold: float) -> StepsStat:
+    """The :class:`StepsStat` of runs' ``summary.json`` for ``threshold`` (0.3 or 1.0)."""
+    values = [s[f"steps_to_success_{threshold}"] for s in summaries]
+    return StepsStat(len(values), [int(v) for v in values if v is not None], max(int(s["env_steps"]) for s in summaries))
+
+
+def find_runs(paths: Sequence[str | Path]) -> list[Path]:
+    """Run dirs under ``paths``: each path is a run dir or a folder searched for them.
+
+    A run dir is a folder with ``summary.json`` (written when a run finishes); folders with a
+    ``metrics.csv`` but no summary are unfinished runs and are skipped with a warning.
+
+    Raises:
+        FileNotFoundError: no finished run was found.
+    """
+    runs: list[Path] = []
+    for path in map(Path, paths):
+        if (path / "summary.json").is_file():
+            runs.append(path)
+            continue
+        runs += sorted(p.parent for p in path.rglob("summary.json"))
+        for metrics in sorted(path.rglob("metrics.csv")):
+            if not (metrics.parent / "summary.json").is_file():
+                logger.warning("skipping %s: no summary.json, the run has not finished", metrics.parent)
+    if not runs:
+        raise FileNotFoundError(f"no finished run (a folder with summary.json) under {', '.join(map(str, paths))}")
+    return runs
+
+
+def group_summaries(summaries: Sequence[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """Summaries grouped by ``(env, method)``."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for summary in summaries:
+        groups[(summary["env"], summary["method"])].append(summary)
+    return dict(groups)
+
+
+def _ordered_envs(groups: dict[tuple[str, str], Any]) -> list[str]:
+    ours = sorted({env for env, _ in groups} - set(ENVS))
+    return [*ENVS, *ours]
+
+
+def _ordered_methods(groups: dict[tuple[str, str], Any]) -> list[str]:
+    methods = {method for _, method in groups} | set(METHOD_TO_PAPER)
+    known = [m for m in METHOD_LABELS if m in methods]
+    return known + sorted(methods - set(known))
+
+
+def _paper_text(entry: tuple[int, int] | None) -> str:
+    return "not reached" if entry is None else f"{entry[0]:,} +- {entry[1]:,}"
+
+
+def paper_table_rows(groups: dict[tuple[str, str], list[dict[str, Any]]], threshold: float) -> list[dict[str, Any]]:
+    """Long-format rows of one paper table: one per (algorithm, env, source).
+
+    ``source`` is ``ours`` (runs of this library, for every method run or reported by the
+    paper) or ``paper`` (the paper's number, for every algorithm it reports). ``text`` is the
+    cell as the Markdown table shows it.
+    """
+    paper = PAPER_STEPS_TO_SUCCESS[threshold]
+    envs, rows = _ordered_envs(groups), []
+    for method in _ordered_methods(groups):
+        algorithm = METHOD_TO_PAPER.get(method, METHOD_LABELS.get(method, method))
+        for env in envs:
+            runs = groups.get((env, method))
+            stat = steps_stat(runs, threshold) if runs else None
+            rows.append({
+                "threshold": threshold, "algorithm": algorithm, "method": method, "env": env, "source": "ours",
+                "mean": stat.mean if stat else None, "std": stat.std if stat else None,
+                "seeds": stat.seeds if stat else 0, "seeds_reached": len(stat.reached) if stat else 0,
+                "budget": stat.budget if stat else None, "text": stat.text() if stat else NOT_RUN,
+            })
+    for algorithm, by_env in paper.items():
+        for env in envs:
+            if env not in by_env:
+                continue
+            entry = by_env[env]
+            rows.append({
+                "threshold": threshold, "algorithm": algorithm, "method": "", "env": env, "source": "paper",
+                "mean": entry[0] if entry else None, "std": entry[1] if entry else None,
+                "seeds": PAPER_SEEDS, "seeds_reached": None, "budget": PAPER_BUDGET, "text": _paper_text(entry),
+            })
+    return rows
+
+
+def paper_table_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The paper's layout: one row per algorithm, per env our column then the paper's."""
+    envs = list(dict.fromkeys(r["env"] for r in rows))
+    cells: dict[str, dict[tuple[str, str], str]] = defaultdict(dict)
+    methods: dict[str, str] = {}
+    for r in rows:
+        cells[r["algorithm"]][(r["env"], r["source"])] = r["text"]
+        if r["method"]:
+            methods[r["algorithm"]] = r["method"]
+    header = ["algorithm", *(f"{env} ({source})" for env in envs for source in ("ours", "paper"))]
+    lines = ["| " + " | ".join(header) + " |", "|---|" + "---:|" * (len(header) - 1)]
+    for algorithm, by_cell in cells.items():
+        name = f"{algorithm} (`{methods[algorithm]}`)" if algorithm in methods else algorithm
+        values = [by_cell.get((env, source), NOT_RUN) for env in envs for source in ("ours", "paper")]
+        lines.append("| " + " | ".join([name, *values]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _steps(value: int | None) -> str:
+    return "not reached" if value is None else f"{value:,}"
+
+
+PER_SEED_FIELDS = ("run", "env", "method", "seed", "steps_to_success_0.3", "steps_to_success_1.0",
+                   "final_success_rate", "env_steps", "wall_clock_s")
+
+
+def per_seed_rows(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[dict[str, Any]]:
+    """One row per run (name, summary): the fields of :data:`PER_SEED_FIELDS`."""
+    rows = [{"run": name, **{k: summary.get(k) for k in PER_SEED_FIELDS[1:]}} for name, summary in runs]
+    return sorted(rows, key=lambda r: (r["env"], r["method"], r["seed"]))
+
+
+def per_seed_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """Steps to 0.3 and 1.0, final success, env steps and wall clock of every run."""
+    lines = [
+        "| run | env | method | seed | steps to 0.3 | steps to 1.0 | final success | env steps | wall clock (min) |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        final = "—" if r["final_success_rate"] is None else f"{r['final_success_rate']:.2f}"
+        lines.append(
+            f"| {r['run']} | {r['env']} | {r['method']} | {r['seed']} | {_steps(r['steps_to_success_0.3'])} "
+            f"| {_steps(r['steps_to_success_1.0'])} | {final} | {r['env_steps']:,} | {r['wall_clock_s'] / 60:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, Any]], fields: Sequence[str]) -> Path:
+    """Writes ``rows`` with ``fields`` as columns (``None`` as an empty cell)."""
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(fields), extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows({k: ("" if v is None else v) for k, v in row.items()} for row in rows)
+    return path
+
+
+PAPER_FIELDS = ("threshold", "algorithm", "method", "env", "source", "mean", "std", "seeds", "seeds_reached",
+                "budget", "text")
+
+
+def _table_caption(threshold: float) -> str:
+    return (f"## {PAPER_TABLE[threshold]}: env steps to a test success rate of {threshold}\n\n"
+            "Mean +- std (population) over seeds, rounded. \"not reached\": no evaluation of the run reached "
+            f"{threshold} within its budget of env steps (the paper's budget: {PAPER_BUDGET:,} steps, "
+            f"{PAPER_SEEDS} seeds). When some seeds did not reach it, mean and std are over the seeds that did.\n")
+
+
+def _notes(threshold: float) -> str:
+    lines = [f"- paper, {alg}, {env}: {note}" for (t, alg, env), note in NOTES.items() if t == threshold]
+    return ("\n" + "\n".join(lines) + "\n") if lines else ""
+
+
+def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: str | None = None,
+                 plot: bool = True) -> list[Path]:
+    """Writes Tables 2 and 4, the per-seed table (Markdown + CSV) and the success curves.
+
+    Args:
+        paths: run dirs, or folders searched for run dirs (see :func:`find_runs`).
+        out_dir: where the files go (created if needed).
+        command: the command line recorded at the top of the Markdown file.
+        plot: also draw ``success_curves.png`` (:func:`torchrl_dicurl.viz.plot_success_by_env`).
+
+    Returns:
+        The files written: ``sample_efficiency.md``, ``table2_steps_to_1.0.csv``,
+        ``table4_steps_to_0.3.csv``, ``per_seed.csv`` and ``success_curves.png``.
+    """
+    from torchrl_dicurl.viz.runs import load_summary, run_names
+
+    run_dirs = find_runs(paths)
+    summaries = [load_summary(d) for d in run_dirs]
+    groups = group_summaries(summaries)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    date = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    parts = ["# Sample efficiency: env steps to test success (paper Tables 2 and 4)\n",
+             f"- Command: `{command}`" if command else "", f"- Date: {date}",
+             f"- Runs: {len(run_dirs)} finished runs in {len(groups)} (env, method) groups\n"]
+    written = []
+    for number, threshold in zip((2, 4), THRESHOLDS):
+        rows = paper_table_rows(groups, threshold)
+        written.append(write_csv(out / f"table{number}_steps_to_{threshold}.csv", rows, PAPER_FIELDS))
+        parts += [_table_caption(threshold), paper_table_markdown(rows) + _notes(threshold)]
+    seed_rows = per_seed_rows(list(zip(run_names(run_dirs), summaries)))
+    written.append(write_csv(out / "per_seed.csv", seed_rows, PER_SEED_FIELDS))
+    parts += ["## Per run\n", "Wall clock is the runs' own, on the machine that trained them.\n",
+              per_seed_markdown(seed_rows)]
+    if plot:
+        written.append(_plot(run_dirs, out / "success_curves.png"))
+        parts += ["## Success curves\n", "Mean test success rate over seeds, +-1 std band (paper Fig. 1).\n",
+                  "![success curves](success_curves.png)\n"]
+    report = out / "sample_efficiency.md"
+    report.write_text("\n".join(p for p in parts if p))
+    return [report, *written]
+
+
+def _plot(run_dirs: Sequence[Path], path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    from torchrl_dicurl.viz.report import plot_success_by_env
+
+    fig = plot_success_by_env(run_dirs)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def make_tables(args: argparse.Namespace) -> int:
+    """``table`` subcommand: writes the report files and prints their paths."""
+    command = shlex.join(["python", "benchmarks/sample_efficiency.py", *sys.argv[1:]])
+    for path in write_report(args.paths, args.out, command=command, plot=not args.no_plot):
+        print(path)
+    return 0
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The CLI: ``run`` and ``table`` subcommands.
+
+    Examples:
+        >>> args = build_parser().parse_args(["run", "--seeds", "0", "1", "--dry-run", "total_steps=200"])
+        >>> args.seeds, args.overrides, args.launcher
+        ([0, 1], ['total_steps=200'], 'joblib')
+    """
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     epilog="See docs/benchmarks.md for the grids and their cost.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="launch a method x env x seed grid (Hydra multirun)",
+                         description="Launch examples/train_dicurl.py over a method x env x seed grid with "
+                                     "Hydra's joblib (local) or submitit (SLURM) launcher.")
+    run.add_argument("--methods", nargs="+", default=["dicurl", "sac"], help="method values (default: %(default)s)")
+    run.add_argument("--envs", nargs="+", default=["PointUMaze"], help="mazes (default: %(default)s)")
+    run.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="seeds (default: %(default)s)")
+    run.add_argument("--root", type=Path, default=Path("runs/sample_efficiency"),
+                     help="grid folder; runs go to ROOT/<env>/<method>/seed<seed> (default: %(default)s)")
+    run.add_argument("--launcher", choices=sorted(LAUNCHERS), default="joblib",
+                     help="joblib: local processes; slurm: submitit jobs (default: %(default)s)")
+    run.add_argument("--n-jobs", type=int, help="joblib: parallel jobs (default: one per core)")
+    run.add_argument("--dry-run", action="store_true", help="print the command, do not run it")
+    run.add_argument("overrides", nargs="*", metavar="OVERRIDE",
+                     help="Hydra overrides for every job, e.g. total_steps=50000 hidden_dim=256 "
+                          "hydra.launcher.partition=gpu")
+    run.set_defaults(func=run_grid)
+    table = sub.add_parser("table", help="write Tables 2 and 4, the per-seed table and success curves",
+                           description="Read finished runs (summary.json, metrics.csv) and write the paper's "
+                                       "Tables 2 and 4 beside the paper's numbers, the per-seed table and the "
+                                       "success curves as Markdown, CSV and PNG.")
+    table.add_argument("paths", nargs="+", type=Path, metavar="PATH",
+                       help="a run dir, or a folder searched for run dirs (e.g. the grid's --root)")
+    table.add_argument("--out", type=Path, default=Path("benchmarks/results/sample_efficiency"),
+                       help="output folder (default: %(default)s)")
+    table.add_argument("--no-plot", action="store_true", help="skip success_curves.png")
+    table.set_defaults(func=make_tables)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Runs the CLI; returns the exit status."""
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
