@@ -2,8 +2,8 @@
 
 Two subcommands, one for each end of the benchmark:
 
-    python benchmarks/sample_efficiency.py run --methods dicurl sac --envs PointUMaze --seeds 0 1 2 --root runs/se
-    python benchmarks/sample_efficiency.py table runs/se --out benchmarks/results/sample_efficiency
+    python benchmarks/sample_efficiency.py run --methods dicurl,sac --envs PointUMaze --seeds 0,1,2 --root outputs/se
+    python benchmarks/sample_efficiency.py table outputs/se --out benchmarks/results/sample_efficiency
 
 ``run`` launches the method x env x seed grid as one Hydra multirun of
 ``examples/train_dicurl.py`` (Hydra's joblib launcher on this machine, its submitit launcher on
@@ -18,6 +18,7 @@ import argparse
 import csv
 import datetime
 import importlib.util
+import json
 import logging
 import shlex
 import statistics
@@ -38,24 +39,37 @@ TRAIN_SCRIPT = REPO / "examples" / "train_dicurl.py"
 RUN_LAYOUT = "${env}/${method}/seed${seed}"
 """Hydra interpolation of one job's folder under the sweep root."""
 
-LAUNCHERS = {"joblib": "joblib", "slurm": "dicurl_slurm"}
-"""``--launcher`` choice -> ``hydra/launcher`` config (``dicurl_slurm`` extends ``submitit_slurm``)."""
+LAUNCHERS = {"joblib": "joblib", "slurm": "dicurl_slurm", "submitit_local": "submitit_local"}
+"""``--launcher`` choice -> ``hydra/launcher`` config. ``dicurl_slurm``
+(``examples/config/hydra/launcher/``) extends submitit's ``submitit_slurm``; ``submitit_local``
+runs the same submitit path as local processes, to try it without a cluster."""
 
-LAUNCHER_PLUGINS = {"joblib": "hydra_plugins.hydra_joblib_launcher", "slurm": "hydra_plugins.hydra_submitit_launcher"}
+LAUNCHER_PLUGINS = {
+    "joblib": "hydra_plugins.hydra_joblib_launcher",
+    "slurm": "hydra_plugins.hydra_submitit_launcher",
+    "submitit_local": "hydra_plugins.hydra_submitit_launcher",
+}
 GRID_KEYS = ("method", "env", "seed", "output_dir")
 """Overrides that ``run`` sets itself from its options."""
 
 LOCAL_DEFAULTS = {"num_threads": "1", "progress_bar": "false"}
 """Overrides added to local (joblib) grids unless given: seeds share the cores side by side."""
 
-SLURM_DEFAULTS = {"progress_bar": "false"}
+SUBMITIT_DEFAULTS = {"num_threads": "2", "progress_bar": "false"}
+"""Overrides added to submitit grids unless given: threads = ``cpus_per_task`` of ``dicurl_slurm``."""
 
 THRESHOLDS = (1.0, 0.3)
 """Success rates of Table 2 and Table 4, in that order."""
 
-METHOD_LABELS = {"dicurl": "DiCuRL", "dicurl_st": "DiCuRL (s_T)", "sac": "SAC", "sac_random_start": "SAC (random start)"}
+METHOD_LABELS = {
+    "dicurl": "DiCuRL", "dicurl_st": "DiCuRL (s_T)", "sac": "SAC", "sac_random_start": "SAC (random start)",
+}
 
 NOT_RUN = "—"
+
+
+class UsageError(ValueError):
+    """Arguments the CLI refuses with a message rather than a traceback."""
 
 
 # ----------------------------------------------------------------------------- run
@@ -79,21 +93,22 @@ def check_overrides(overrides: Sequence[str]) -> None:
     one folder, where the second resumes the first's checkpoint: use one ``--root`` per setting.
 
     Raises:
-        ValueError: an override sets a grid key or sweeps a non-Hydra key.
+        UsageError: an override sets a grid key or sweeps a non-Hydra key.
 
     Examples:
         >>> check_overrides(["total_steps=200", "hydra.launcher.n_jobs=2"])
-        >>> check_overrides(["xi_q=0,10"])
-        Traceback (most recent call last):
-        ...
-        ValueError: xi_q=0,10 sweeps several values into the same run folders; run one grid per setting, each with its own --root
+        >>> try:
+        ...     check_overrides(["xi_q=0,10"])
+        ... except UsageError as error:
+        ...     print(error)
+        xi_q=0,10 sweeps several values into the same run folders; run one grid per setting, each with its own --root
     """
     for override in overrides:
         key = _override_key(override)
         if key in GRID_KEYS:
-            raise ValueError(f"{override}: {key} is set by the grid options (--methods, --envs, --seeds, --root)")
+            raise UsageError(f"{override}: {key} is set by the grid options (--methods, --envs, --seeds, --root)")
         if not key.startswith("hydra") and _is_sweep(override):
-            raise ValueError(
+            raise UsageError(
                 f"{override} sweeps several values into the same run folders; "
                 "run one grid per setting, each with its own --root"
             )
@@ -126,7 +141,8 @@ def sweep_command(
         envs: maze names (``PointUMaze``, ...).
         seeds: seeds of every (env, method).
         root: the grid's folder; job ``(env, method, seed)`` writes ``root/env/method/seed<seed>``.
-        launcher: ``joblib`` (local processes) or ``slurm`` (submitit).
+        launcher: ``joblib`` (local processes), ``slurm`` (submitit jobs) or
+            ``submitit_local`` (submitit, local processes).
         n_jobs: joblib's number of parallel jobs (default: joblib's, one per core).
         overrides: further Hydra overrides for every job (``total_steps=50000``).
         python: the interpreter that runs the training script.
@@ -138,14 +154,14 @@ def sweep_command(
         >>> cmd = sweep_command(["dicurl", "sac"], ["PointUMaze"], [0, 1], "/runs", python="python")
         >>> cmd[2:6]
         ['-m', 'method=dicurl,sac', 'env=PointUMaze', 'seed=0,1']
-        >>> cmd[-3]
-        'output_dir=/runs/${env}/${method}/seed${seed}'
+        >>> [c for c in cmd if c.startswith("output_dir=")]
+        ['output_dir=/runs/${env}/${method}/seed${seed}']
     """
     if launcher not in LAUNCHERS:
-        raise ValueError(f"launcher must be one of {sorted(LAUNCHERS)}, got {launcher!r}")
+        raise UsageError(f"launcher must be one of {sorted(LAUNCHERS)}, got {launcher!r}")
     check_overrides(overrides)
     root = Path(root)
-    extra = _with_defaults(overrides, LOCAL_DEFAULTS if launcher == "joblib" else SLURM_DEFAULTS)
+    extra = _with_defaults(overrides, LOCAL_DEFAULTS if launcher == "joblib" else SUBMITIT_DEFAULTS)
     if launcher == "joblib" and n_jobs is not None:
         extra.insert(0, f"hydra.launcher.n_jobs={n_jobs}")
     return [
@@ -215,7 +231,8 @@ class StepsStat:
 def steps_stat(summaries: Sequence[dict[str, Any]], threshold: float) -> StepsStat:
     """The :class:`StepsStat` of runs' ``summary.json`` for ``threshold`` (0.3 or 1.0)."""
     values = [s[f"steps_to_success_{threshold}"] for s in summaries]
-    return StepsStat(len(values), [int(v) for v in values if v is not None], max(int(s["env_steps"]) for s in summaries))
+    reached = [int(v) for v in values if v is not None]
+    return StepsStat(len(values), reached, budget=max(int(s["env_steps"]) for s in summaries))
 
 
 def find_runs(paths: Sequence[str | Path]) -> list[Path]:
@@ -225,7 +242,7 @@ def find_runs(paths: Sequence[str | Path]) -> list[Path]:
     ``metrics.csv`` but no summary are unfinished runs and are skipped with a warning.
 
     Raises:
-        FileNotFoundError: no finished run was found.
+        UsageError: no finished run was found.
     """
     runs: list[Path] = []
     for path in map(Path, paths):
@@ -237,8 +254,8 @@ def find_runs(paths: Sequence[str | Path]) -> list[Path]:
             if not (metrics.parent / "summary.json").is_file():
                 logger.warning("skipping %s: no summary.json, the run has not finished", metrics.parent)
     if not runs:
-        raise FileNotFoundError(f"no finished run (a folder with summary.json) under {', '.join(map(str, paths))}")
-    return runs
+        raise UsageError(f"no finished run (a folder with summary.json) under {', '.join(map(str, paths))}")
+    return list(dict.fromkeys(runs))
 
 
 def group_summaries(summaries: Sequence[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
@@ -247,6 +264,32 @@ def group_summaries(summaries: Sequence[dict[str, Any]]) -> dict[tuple[str, str]
     for summary in summaries:
         groups[(summary["env"], summary["method"])].append(summary)
     return dict(groups)
+
+
+RUN_ONLY_FIELDS = {"seed", "output_dir", "device", "num_threads", "progress_bar", "logger",
+                   "checkpoint_every_steps", "resume"}
+"""Config fields that may differ between the seeds of one group without changing the method."""
+
+
+def setting_differences(groups: dict[tuple[str, str], list[dict[str, Any]]]) -> list[str]:
+    """One line per (env, method) group whose runs differ in a setting besides the seed.
+
+    Such runs (an ablation ``xi_q=0`` next to ``dicurl``, two budgets) are pooled as one
+    method by the tables; the report lists them so that it is seen.
+
+    Examples:
+        >>> runs = [{"seed": 0, "config": {"seed": 0, "xi_q": 10.0}}, {"seed": 1, "config": {"seed": 1, "xi_q": 0.0}}]
+        >>> setting_differences({("PointUMaze", "dicurl"): runs})
+        ['PointUMaze / dicurl: xi_q differs (0.0, 10.0)']
+    """
+    lines = []
+    for (env, method), runs in sorted(groups.items()):
+        configs = [r.get("config", {}) for r in runs]
+        for key in sorted({k for c in configs for k in c} - RUN_ONLY_FIELDS):
+            values = sorted({json.dumps(c.get(key), sort_keys=True) for c in configs})
+            if len(values) > 1:
+                lines.append(f"{env} / {method}: {key} differs ({', '.join(values)})")
+    return lines
 
 
 def _ordered_envs(groups: dict[tuple[str, str], Any]) -> list[str]:
@@ -393,7 +436,11 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
     date = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     parts = ["# Sample efficiency: env steps to test success (paper Tables 2 and 4)\n",
              f"- Command: `{command}`" if command else "", f"- Date: {date}",
-             f"- Runs: {len(run_dirs)} finished runs in {len(groups)} (env, method) groups\n"]
+             f"- Runs: {len(run_dirs)} finished runs in {len(groups)} (env, method) groups"]
+    for line in setting_differences(groups):
+        logger.warning("pooled runs with different settings: %s", line)
+        parts.append(f"- Warning, pooled runs with different settings: {line}")
+    parts[-1] += "\n"
     written = []
     for number, threshold in zip((2, 4), THRESHOLDS):
         rows = paper_table_rows(groups, threshold)
@@ -425,8 +472,14 @@ def _plot(run_dirs: Sequence[Path], path: Path) -> Path:
 
 def make_tables(args: argparse.Namespace) -> int:
     """``table`` subcommand: writes the report files and prints their paths."""
-    command = shlex.join(["python", "benchmarks/sample_efficiency.py", *sys.argv[1:]])
-    for path in write_report(args.paths, args.out, command=command, plot=not args.no_plot):
+    from torchrl_dicurl.viz.runs import NotARunDirError
+
+    command = shlex.join(["python", "benchmarks/sample_efficiency.py", *args.argv])
+    try:
+        written = write_report(args.paths, args.out, command=command, plot=not args.no_plot)
+    except NotARunDirError as error:
+        raise UsageError(str(error)) from error
+    for path in written:
         print(path)
     return 0
 
@@ -434,11 +487,19 @@ def make_tables(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- CLI
 
 
+def _names(text: str) -> list[str]:
+    return [name.strip() for name in text.split(",") if name.strip()]
+
+
+def _seeds(text: str) -> list[int]:
+    return [int(seed) for seed in _names(text)]
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The CLI: ``run`` and ``table`` subcommands.
 
     Examples:
-        >>> args = build_parser().parse_args(["run", "--seeds", "0", "1", "--dry-run", "total_steps=200"])
+        >>> args = build_parser().parse_args(["run", "--seeds", "0,1", "--dry-run", "total_steps=200"])
         >>> args.seeds, args.overrides, args.launcher
         ([0, 1], ['total_steps=200'], 'joblib')
     """
@@ -448,13 +509,15 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="launch a method x env x seed grid (Hydra multirun)",
                          description="Launch examples/train_dicurl.py over a method x env x seed grid with "
                                      "Hydra's joblib (local) or submitit (SLURM) launcher.")
-    run.add_argument("--methods", nargs="+", default=["dicurl", "sac"], help="method values (default: %(default)s)")
-    run.add_argument("--envs", nargs="+", default=["PointUMaze"], help="mazes (default: %(default)s)")
-    run.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="seeds (default: %(default)s)")
-    run.add_argument("--root", type=Path, default=Path("runs/sample_efficiency"),
+    run.add_argument("--methods", type=_names, default="dicurl,sac",
+                     help="comma-separated method values (default: %(default)s)")
+    run.add_argument("--envs", type=_names, default="PointUMaze", help="comma-separated mazes (default: %(default)s)")
+    run.add_argument("--seeds", type=_seeds, default="0,1,2,3,4", help="comma-separated seeds (default: %(default)s)")
+    run.add_argument("--root", type=Path, default=Path("outputs/sample_efficiency"),
                      help="grid folder; runs go to ROOT/<env>/<method>/seed<seed> (default: %(default)s)")
     run.add_argument("--launcher", choices=sorted(LAUNCHERS), default="joblib",
-                     help="joblib: local processes; slurm: submitit jobs (default: %(default)s)")
+                     help="joblib: local processes; slurm: SLURM jobs through submitit; submitit_local: "
+                          "the submitit path as local processes (default: %(default)s)")
     run.add_argument("--n-jobs", type=int, help="joblib: parallel jobs (default: one per core)")
     run.add_argument("--dry-run", action="store_true", help="print the command, do not run it")
     run.add_argument("overrides", nargs="*", metavar="OVERRIDE",
@@ -477,8 +540,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs the CLI; returns the exit status."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.argv = argv
+    try:
+        return args.func(args)
+    except UsageError as error:
+        parser.error(str(error))
 
 
 if __name__ == "__main__":

@@ -72,6 +72,16 @@ def test_variants_run(tmp_path, overrides):
     assert summary["env_steps"] >= 200 and summary["method"] == overrides.get("method", "dicurl")
 
 
+def test_finished_run_is_not_trained_further_when_run_again(tmp_path):
+    cfg = tiny_cfg(tmp_path, total_steps=200)
+    first = train(cfg)
+    again = train(cfg)
+    assert again["env_steps"] == first["env_steps"]
+    assert again["steps_to_success_1.0"] == first["steps_to_success_1.0"]
+    with (Path(cfg.output_dir) / "metrics.csv").open() as f:
+        assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200]
+
+
 def test_checkpoint_reloads_identical_state_and_training_continues(tmp_path):
     first = build_run(tiny_cfg(tmp_path, total_steps=200))
     first.trainer.train()

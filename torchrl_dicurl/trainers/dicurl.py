@@ -276,8 +276,10 @@ def train(cfg: DiCuRLConfig) -> dict[str, Any]:
     run = build_run(cfg)
     resume_if_possible(run)
     try:
-        with _sigterm_as_interrupt():
-            run.trainer.train()
+        # a finished run resumed again would otherwise collect one more batch
+        if run.trainer.collected_frames < cfg.total_steps:
+            with _sigterm_as_interrupt():
+                run.trainer.train()
     except KeyboardInterrupt:
         logger.warning("interrupted at %d env steps: saving a checkpoint", run.trainer.collected_frames)
         run.trainer.save_trainer(force_save=True)

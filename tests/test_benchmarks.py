@@ -1,0 +1,248 @@
+"""The benchmark tools: sample-efficiency tables from run dirs, the grid command, throughput.
+
+The table generator runs on fake run dirs (``summary.json`` and ``metrics.csv`` written
+here); the grid command is checked as a string (``run --dry-run``) and through Hydra's
+compose API; the throughput breakdown on synthetic timers and on one tiny real run.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import shlex
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))  # benchmarks/ holds scripts, not a package
+
+import sample_efficiency as se  # noqa: E402
+import throughput as tp  # noqa: E402
+from paper_numbers import PAPER_STEPS_TO_SUCCESS  # noqa: E402
+
+from test_trainer import TINY  # noqa: E402
+
+BUDGET = 60_000
+FAKE_RUNS = {  # (env, method, seed): (steps to 0.3, steps to 1.0)
+    ("PointUMaze", "dicurl", 0): (10_000, 20_000),
+    ("PointUMaze", "dicurl", 1): (14_000, 30_000),
+    ("PointUMaze", "dicurl", 2): (18_000, None),
+    ("PointUMaze", "sac", 0): (50_000, None),
+    ("PointUMaze", "sac", 1): (None, None),
+}
+
+
+def write_fake_run(run_dir: Path, env: str, method: str, seed: int, to_03: int | None, to_10: int | None) -> Path:
+    """A finished run dir as ``train`` writes it (only the fields the tables read)."""
+    run_dir.mkdir(parents=True)
+    summary = {"env": env, "method": method, "seed": seed, "env_steps": BUDGET, "steps_to_success_0.3": to_03,
+               "steps_to_success_1.0": to_10, "final_success_rate": 1.0 if to_10 else 0.2,
+               "wall_clock_s": 600.0 + seed, "config": {"env": env, "method": method, "seed": seed}}
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    rows = ["env_steps,success_rate,mean_final_distance,wall_clock_s"]
+    rows += [f"{s},{0.1 * k},1.0,{s / 100}" for k, s in enumerate(range(10_000, BUDGET + 1, 10_000))]
+    (run_dir / "metrics.csv").write_text("\n".join(rows) + "\n")
+    return run_dir
+
+
+@pytest.fixture
+def grid(tmp_path: Path) -> Path:
+    root = tmp_path / "grid"
+    for (env, method, seed), (to_03, to_10) in FAKE_RUNS.items():
+        write_fake_run(root / env / method / f"seed{seed}", env, method, seed, to_03, to_10)
+    unfinished = root / "PointUMaze" / "sac" / "seed2"
+    unfinished.mkdir()
+    (unfinished / "metrics.csv").write_text("env_steps,success_rate\n1000,0.0\n")
+    return root
+
+
+def _cell(rows, algorithm: str, env: str, source: str) -> dict:
+    (row,) = [r for r in rows if (r["algorithm"], r["env"], r["source"]) == (algorithm, env, source)]
+    return row
+
+
+def test_find_runs_skips_unfinished_runs(grid, caplog):
+    runs = se.find_runs([grid])
+    assert len(runs) == len(FAKE_RUNS)
+    assert "seed2" in caplog.text and "has not finished" in caplog.text
+    assert se.find_runs([grid / "PointUMaze" / "sac" / "seed0"]) == [grid / "PointUMaze" / "sac" / "seed0"]
+    with pytest.raises(se.UsageError, match="no finished run"):
+        se.find_runs([grid / "PointUMaze" / "sac" / "seed2"])
+
+
+def test_tables_mean_std_not_reached_and_paper_columns(grid):
+    summaries = [json.loads((d / "summary.json").read_text()) for d in se.find_runs([grid])]
+    groups = se.group_summaries(summaries)
+    table2, table4 = se.paper_table_rows(groups, 1.0), se.paper_table_rows(groups, 0.3)
+
+    dicurl = _cell(table2, "DiCuRL", "PointUMaze", "ours")
+    assert (dicurl["mean"], dicurl["std"], dicurl["seeds"], dicurl["seeds_reached"]) == (25_000, 5_000, 3, 2)
+    assert dicurl["text"] == "25,000 +- 5,000 (2 of 3 seeds reached)"
+    sac = _cell(table2, "SAC", "PointUMaze", "ours")
+    assert sac["mean"] is None and sac["text"] == "not reached (0 of 2 seeds in 60,000 steps)"
+    assert _cell(table4, "DiCuRL", "PointUMaze", "ours")["text"] == "14,000 +- 3,266"  # population std
+    assert _cell(table4, "SAC", "PointUMaze", "ours")["text"] == "50,000 +- 0 (1 of 2 seeds reached)"
+    assert _cell(table2, "DiCuRL", "PointNMaze", "ours")["text"] == se.NOT_RUN
+
+    paper = _cell(table2, "DiCuRL", "PointUMaze", "paper")
+    assert (paper["mean"], paper["std"], paper["text"]) == (28_333, 3_036, "28,333 +- 3,036")
+    assert _cell(table2, "HGG", "PointNMaze", "paper")["text"] == "not reached"
+    assert {r["algorithm"] for r in table2 if r["source"] == "paper"} == set(PAPER_STEPS_TO_SUCCESS[1.0])
+    assert {r["algorithm"] for r in table4 if r["source"] == "paper"} == set(PAPER_STEPS_TO_SUCCESS[0.3])
+    assert _cell(table4, "GRADIENT", "PointNMaze", "paper")["text"] == "755,573 +- 65,967"
+
+    markdown = se.paper_table_markdown(table2)
+    assert markdown.splitlines()[0] == (
+        "| algorithm | PointUMaze (ours) | PointUMaze (paper) | PointNMaze (ours) | PointNMaze (paper) "
+        "| PointSpiralMaze (ours) | PointSpiralMaze (paper) |"
+    )
+    assert ("| DiCuRL (`dicurl`) | 25,000 +- 5,000 (2 of 3 seeds reached) | 28,333 +- 3,036 | — "
+            "| 108,428 +- 34,718 | — | 305,833 +- 43,225 |") in markdown
+    assert "| OUTPACE | — | 29,800 +- 4,166 |" in markdown
+    assert "| SAC (`sac`) | not reached (0 of 2 seeds in 60,000 steps) | — |" in markdown
+
+
+def test_table_command_writes_markdown_csv_and_figure(grid, tmp_path, capsys):
+    out = tmp_path / "report"
+    assert se.main(["table", str(grid), "--out", str(out)]) == 0
+    names = {Path(line).name for line in capsys.readouterr().out.split()}
+    assert names == {"sample_efficiency.md", "table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv",
+                     "per_seed.csv", "success_curves.png"}
+    text = (out / "sample_efficiency.md").read_text()
+    assert "## Table 2" in text and "## Table 4 (Supp. C)" in text and "![success curves](success_curves.png)" in text
+    assert f"table {grid} --out {out}" in text
+    with (out / "per_seed.csv").open() as f:
+        per_seed = list(csv.DictReader(f))
+    assert len(per_seed) == len(FAKE_RUNS)
+    first = per_seed[0]
+    assert (first["method"], first["seed"], first["steps_to_success_0.3"], first["steps_to_success_1.0"]) == (
+        "dicurl", "0", "10000", "20000")
+    assert per_seed[2]["steps_to_success_1.0"] == ""  # not reached: an empty cell
+    assert len({r["run"] for r in per_seed}) == len(per_seed)
+    with (out / "table2_steps_to_1.0.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert _cell(rows, "DiCuRL", "PointUMaze", "ours")["mean"] == "25000"
+    assert (out / "success_curves.png").stat().st_size > 0
+
+
+def test_table_command_refuses_a_folder_without_runs(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        se.main(["table", str(tmp_path), "--out", str(tmp_path / "out")])
+    assert exit_info.value.code == 2 and "no finished run" in capsys.readouterr().err
+
+
+def _dry_run(capsys, *args: str) -> list[str]:
+    assert se.main(["run", "--dry-run", *args]) == 0
+    return shlex.split(capsys.readouterr().out.strip())
+
+
+def test_run_dry_run_prints_the_hydra_multirun_command(tmp_path, capsys):
+    root = tmp_path / "grid"
+    cmd = _dry_run(capsys, "--methods", "dicurl,sac", "--envs", "PointUMaze,PointNMaze", "--seeds", "0,1,2",
+                   "--root", str(root), "--n-jobs", "2", "total_steps=500")
+    assert cmd[1] == str(REPO / "examples" / "train_dicurl.py") and cmd[2] == "-m"
+    for override in ("method=dicurl,sac", "env=PointUMaze,PointNMaze", "seed=0,1,2", "hydra/launcher=joblib",
+                     f"hydra.sweep.dir={root}", "hydra.sweep.subdir=${env}/${method}/seed${seed}",
+                     f"output_dir={root}/${{env}}/${{method}}/seed${{seed}}", "hydra.launcher.n_jobs=2",
+                     "num_threads=1", "progress_bar=false", "total_steps=500"):
+        assert override in cmd, override
+    assert not root.exists()  # a dry run launches nothing
+
+    slurm = _dry_run(capsys, "--launcher", "slurm", "--root", str(root), "num_threads=4")
+    assert "hydra/launcher=dicurl_slurm" in slurm and "seed=0,1,2,3,4" in slurm
+    assert [o for o in slurm if o.startswith("num_threads=")] == ["num_threads=4"]  # the user's value wins
+
+
+@pytest.mark.parametrize("override", ["seed=3", "output_dir=x", "xi_q=0,10"])
+def test_run_refuses_overrides_that_break_the_layout(capsys, override):
+    with pytest.raises(SystemExit) as exit_info:
+        se.main(["run", "--dry-run", override])
+    assert exit_info.value.code == 2 and override in capsys.readouterr().err
+
+
+def test_grid_output_dir_interpolation_resolves_per_job():
+    from hydra import compose, initialize_config_dir
+    from hydra.core.config_store import ConfigStore
+    from omegaconf import OmegaConf
+
+    from torchrl_dicurl.trainers import DiCuRLConfig
+
+    ConfigStore.instance().store(name="dicurl_schema", node=DiCuRLConfig)
+    job = [o for o in se.sweep_command(["sac"], ["PointNMaze"], [1], "/runs", python="python")[3:]
+           if not o.startswith("hydra")]
+    with initialize_config_dir(config_dir=str(REPO / "examples" / "config"), version_base=None):
+        cfg = compose(config_name="train_dicurl", overrides=job)
+    assert OmegaConf.to_container(cfg, resolve=True)["output_dir"] == "/runs/PointNMaze/sac/seed1"
+
+
+def test_slurm_launcher_config_composes():
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    from hydra import compose, initialize_config_dir
+    from hydra.core.config_store import ConfigStore
+
+    from torchrl_dicurl.trainers import DiCuRLConfig
+
+    ConfigStore.instance().store(name="dicurl_schema", node=DiCuRLConfig)
+    with initialize_config_dir(config_dir=str(REPO / "examples" / "config"), version_base=None):
+        cfg = compose(config_name="train_dicurl", overrides=["hydra/launcher=dicurl_slurm"], return_hydra_config=True)
+    launcher = cfg.hydra.launcher
+    assert launcher._target_.endswith("SlurmLauncher")
+    assert launcher.cpus_per_task == int(se.SUBMITIT_DEFAULTS["num_threads"]) and launcher.max_num_timeout > 0
+
+
+def test_breakdown_of_synthetic_timers():
+    timers = {"collection": 2.0, "sac_update": 3.0, "hook/sample": 1.0, "hook/CurriculumHook": 4.0,
+              "goal_proposal": 1.5, "hook/EvaluationHook": 0.5, "hook/log": 0.1}
+    parts = tp.breakdown(timers, wall_s=12.0)
+    assert list(parts) == [*tp.CATEGORIES, tp.OTHER]
+    assert parts["SAC update"] == 4.0 and parts["diffusion update (Eq. 11)"] == 2.5
+    assert parts["goal proposal + selection (Eq. 12)"] == 1.5 and parts["AIM update"] == 0.0
+    assert parts[tp.OTHER] == pytest.approx(1.5)  # includes the uncategorised hook/log
+    assert sum(parts.values()) == pytest.approx(12.0)
+    assert tp.breakdown(timers, wall_s=5.0)[tp.OTHER] == 0.0  # timer overlap never goes negative
+
+    runs = [tp.Measurement("a", 100, 12.0, timers), tp.Measurement("a", 100, 10.0, {"collection": 1.0})]
+    totals, steps, wall = tp.total_breakdown(runs)
+    assert (steps, wall, totals["env step (collection)"]) == (200, 22.0, 3.0)
+    assert tp.overhead_ratio({"a": runs, "b": [tp.Measurement("b", 100, 5.5, {})]}, "a", "b") == pytest.approx(2.0)
+
+
+def test_throughput_of_a_tiny_run_has_every_part(tmp_path):
+    overrides = [f"{k}={v}" for k, v in TINY.items() if k != "progress_bar"]
+    overrides += ["total_steps=200", "num_threads=1", "frames_per_batch=50"]
+    results = tp.alternate(["method=dicurl"], overrides, steps=200, repeats=1)
+    (measurement,) = results["method=dicurl"]
+    assert measurement.env_steps >= 200 and measurement.wall_s > 0
+    for timer in ("collection", "sac_update", "hook/sample", "hook/AIMHook", "hook/CurriculumHook",
+                  "goal_proposal", "hook/EvaluationHook", "checkpoint"):
+        assert measurement.timers.get(timer, 0.0) > 0.0, timer
+    parts = tp.breakdown(measurement.timers, measurement.wall_s)
+    assert set(parts) == {*tp.CATEGORIES, tp.OTHER} and all(v >= 0.0 for v in parts.values())
+    assert sum(parts.values()) == pytest.approx(measurement.wall_s, rel=1e-6)
+    assert parts[tp.OTHER] < 0.2 * measurement.wall_s  # the timers cover the loop
+
+    text = tp.report(results, command="python benchmarks/throughput.py", baseline="method=dicurl",
+                     overrides=overrides, load=(0.0, 0.0))
+    assert "Git commit:" in text and "CPU cores" in text and "| `method=dicurl` | 1 | 200 |" in text
+    assert all(part in text for part in tp.CATEGORIES)
+
+
+def test_report_warns_when_a_group_pools_different_settings(tmp_path):
+    root = tmp_path / "grid"
+    for seed, xi_q in ((0, 10.0), (1, 0.0)):
+        run = write_fake_run(root / f"seed{seed}", "PointUMaze", "dicurl", seed, 10_000, None)
+        summary = json.loads((run / "summary.json").read_text())
+        summary["config"].update(xi_q=xi_q, output_dir=str(run))
+        (run / "summary.json").write_text(json.dumps(summary))
+    report, *_ = se.write_report([root], tmp_path / "out", plot=False)
+    assert "Warning, pooled runs with different settings: PointUMaze / dicurl: xi_q differs (0.0, 10.0)" in (
+        report.read_text())
+
+
+@pytest.mark.parametrize("module", [se, tp, sys.modules["paper_numbers"]], ids=lambda m: m.__name__)
+def test_docstring_examples_run(module):
+    import doctest
+
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.failed == 0 and result.attempted > 0
