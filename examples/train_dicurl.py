@@ -12,6 +12,7 @@ with Ctrl-C (or ``kill``) and run the same command again: it resumes from its ch
 from __future__ import annotations
 
 import logging
+import sys
 
 import hydra
 from hydra.core.config_store import ConfigStore
@@ -25,7 +26,11 @@ ConfigStore.instance().store(name="dicurl_schema", node=DiCuRLConfig)
 @hydra.main(version_base=None, config_path="config", config_name="train_dicurl")
 def main(cfg: DictConfig) -> None:
     config = DiCuRLConfig(**OmegaConf.to_container(cfg, resolve=True))
-    summary = train(config)
+    try:
+        summary = train(config)
+    except KeyboardInterrupt as stop:
+        logging.getLogger(__name__).warning("%s: run the same command again to resume", stop)
+        sys.exit(130)
     logging.getLogger(__name__).info(
         "done: %d env steps, final success %.2f, steps to success 1.0: %s (summary in %s/summary.json)",
         summary["env_steps"], summary["final_success_rate"] or 0.0,

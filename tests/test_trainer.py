@@ -218,3 +218,37 @@ def test_aim_hook_updates_the_reward_statistics_used_by_the_replay_buffer(tmp_pa
     batch = rb.sample(16)
     expected = run.aim_loss.reward(batch["next", "achieved_goal"], batch["desired_goal"])
     torch.testing.assert_close(batch["next", "reward"], expected)
+
+
+def test_killed_training_script_resumes_from_the_interrupt(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "killed"
+    overrides = [f"{k}={v}" for k, v in TINY.items()] + [
+        f"output_dir={out}", "checkpoint_every_steps=100000", "num_threads=1",
+    ]
+    script = Path(__file__).parents[1] / "examples" / "train_dicurl.py"
+    proc = subprocess.Popen([sys.executable, str(script), "total_steps=5000", *overrides],
+                            stdout=open(tmp_path / "log.txt", "w"), stderr=subprocess.STDOUT)
+    metrics = out / "metrics.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not metrics.exists() or len(metrics.read_text().splitlines()) < 3):
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 130
+    assert not (out / "summary.json").exists()  # an interrupted run is not a finished one
+    (checkpoint,) = (out / "checkpoints").iterdir()  # written by the interrupt, not on schedule
+    interrupted_at = int(checkpoint.name.split("-")[-1])
+    assert interrupted_at >= 200
+
+    cfg = tiny_cfg(tmp_path, output_dir=str(out), total_steps=interrupted_at + 200)
+    resumed = build_run(cfg)
+    assert resume_if_possible(resumed) and resumed.trainer.collected_frames == interrupted_at
+    assert len(resumed.trainer._modules["replay_buffer"].replay_buffer) == interrupted_at
+    resumed.trainer.train()
+    with metrics.open() as f:
+        steps = [int(r["env_steps"]) for r in csv.DictReader(f)]
+    assert steps == sorted(set(steps)) and steps[-1] >= interrupted_at + 100

@@ -10,6 +10,7 @@ import dataclasses
 import json
 import logging
 import signal
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -231,17 +232,44 @@ def summarize(run: DiCuRLRun) -> dict[str, Any]:
     }
 
 
-@contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """Turns ``kill`` (SIGTERM) into KeyboardInterrupt so both save a last checkpoint."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    previous = signal.signal(signal.SIGTERM, handler)
+
+@contextmanager
+def stop_on_signals(trainer: Trainer) -> Iterator[list[str]]:
+    """Ctrl-C or ``kill`` asks the trainer to stop at the end of its current batch.
+
+    TorchRL's ``Trainer`` then saves a forced checkpoint and leaves its loop. Raising
+    KeyboardInterrupt from the signal handler instead would unwind through whatever runs at
+    that instant (a context manager mid-``__exit__``, a half-written tensordict) and can
+    end the process before any checkpoint is written. A second signal stops at once,
+    without saving.
+
+    Yields:
+        The names of the signals received (empty if none came).
+
+    Examples:
+        >>> with stop_on_signals(run.trainer) as received:  # doctest: +SKIP
+        ...     run.trainer.train()
+    """
+    received: list[str] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield received  # signal handlers can only be set from the main thread
+        return
+
+    def handler(signum, frame):
+        if received:
+            raise KeyboardInterrupt
+        received.append(signal.Signals(signum).name)
+        logger.warning("%s: stopping after the current batch and saving a checkpoint (again to abort)", received[0])
+        trainer.request_stop(received[0])
+
+    previous = {sig: signal.signal(sig, handler) for sig in STOP_SIGNALS}
     try:
-        yield
+        yield received
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 def resume_if_possible(run: DiCuRLRun) -> bool:
@@ -259,9 +287,10 @@ def resume_if_possible(run: DiCuRLRun) -> bool:
 def train(cfg: DiCuRLConfig) -> dict[str, Any]:
     """Trains one run to ``cfg.total_steps`` env steps, resuming from its last checkpoint.
 
-    Ctrl-C or ``kill`` saves a checkpoint before exiting; the next call with the same
-    ``output_dir`` continues from it with the replay buffer, curriculum, optimisers and RNG
-    state restored.
+    Ctrl-C or ``kill`` (SIGINT / SIGTERM) stops at the end of the current batch, saves a
+    checkpoint and raises KeyboardInterrupt (no ``summary.json``: the run is unfinished);
+    the next call with the same ``output_dir`` continues from it with the replay buffer,
+    curriculum, optimisers and RNG state restored.
 
     Args:
         cfg: the run's settings.
@@ -275,15 +304,12 @@ def train(cfg: DiCuRLConfig) -> dict[str, Any]:
     """
     run = build_run(cfg)
     resume_if_possible(run)
-    try:
-        # a finished run resumed again would otherwise collect one more batch
-        if run.trainer.collected_frames < cfg.total_steps:
-            with _sigterm_as_interrupt():
-                run.trainer.train()
-    except KeyboardInterrupt:
-        logger.warning("interrupted at %d env steps: saving a checkpoint", run.trainer.collected_frames)
-        run.trainer.save_trainer(force_save=True)
-        raise
+    # a finished run resumed again would otherwise collect one more batch
+    if run.trainer.collected_frames < cfg.total_steps:
+        with stop_on_signals(run.trainer) as received:
+            run.trainer.train()
+        if received:
+            raise KeyboardInterrupt(f"{received[0]} at {run.trainer.collected_frames} env steps; checkpoint saved")
     summary = summarize(run)
     Path(cfg.output_dir, "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
