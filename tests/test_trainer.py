@@ -68,8 +68,15 @@ def test_smoke_run_writes_outputs_with_finite_losses(tmp_path, env):
     ids=["dicurl_st", "sac", "sac_random_start", "no_q", "no_aim"],
 )
 def test_variants_run(tmp_path, overrides):
-    summary = train(tiny_cfg(tmp_path, total_steps=200, **overrides))
+    cfg = tiny_cfg(tmp_path, total_steps=200, **overrides)
+    summary = train(cfg)
     assert summary["env_steps"] >= 200 and summary["method"] == overrides.get("method", "dicurl")
+    has_curriculum = (Path(cfg.output_dir) / "curriculum_goals.csv").exists()
+    assert has_curriculum == cfg.uses_curriculum  # SAC baselines train on the desired goal
+    if cfg.method == "dicurl":  # an ablated term of Eq. 11 contributes nothing, the other does
+        for term, weight in (("loss_q", cfg.xi_q), ("loss_aim", cfg.xi_r)):
+            values = _scalar_log(cfg.output_dir, f"curriculum/{term}")
+            assert all(v == 0.0 for v in values) == (weight == 0.0), term
 
 
 def test_finished_run_is_not_trained_further_when_run_again(tmp_path):
