@@ -63,8 +63,32 @@ def test_loss_is_eq4_in_the_authors_form():
     assert all(not value.requires_grad for key, value in out.items() if key != "loss_aim")
 
 
-def test_reward_normalisation_buffers_update():
+def test_max_normalisation_makes_visited_and_goal_rewards_negative():
+    # the authors' normalisation: mu = max + 0.1, sigma = std + 0.1 over f(g~, g) and f(ag, g)
     loss_fn = make_loss()
+    batch = transitions(128)
+    torch.manual_seed(1)
+    loss_fn(batch)
+    with torch.no_grad():
+        goal = batch["desired_goal"]
+        f_now = loss_fn.potential(batch["achieved_goal"], goal)
+        torch.manual_seed(1)
+        f_goal = loss_fn.potential(goal + 0.1 * torch.randn_like(goal), goal)
+    values = torch.cat([f_goal, f_now]).reshape(-1)
+    torch.testing.assert_close(loss_fn.reward_mean, values.max() + 0.1)
+    torch.testing.assert_close(loss_fn.reward_std, values.std(correction=0) + 0.1)
+    # every reward the batch can produce is negative: ending the episode at the goal pays
+    for achieved in (batch["achieved_goal"], goal):
+        assert (loss_fn.reward(achieved, goal) < 0).all()
+
+
+def test_unknown_reward_normalisation_is_refused():
+    with pytest.raises(ValueError, match="reward_normalization"):
+        make_loss(reward_normalization="median")
+
+
+def test_reward_normalisation_buffers_update():
+    loss_fn = make_loss(reward_normalization="mean")
     assert loss_fn.reward_mean.item() == 0.0 and loss_fn.reward_std.item() == 1.0
     batch = transitions(128)
     loss_fn(batch)

@@ -259,3 +259,24 @@ def test_killed_training_script_resumes_from_the_interrupt(tmp_path):
     with metrics.open() as f:
         steps = [int(r["env_steps"]) for r in csv.DictReader(f)]
     assert steps == sorted(set(steps)) and steps[-1] >= interrupted_at + 100
+
+
+def test_stop_at_success_ends_the_run_at_the_first_such_evaluation(tmp_path):
+    # every success rate is >= 0, so the first evaluation (at 100 steps) stops the run
+    cfg = tiny_cfg(tmp_path, total_steps=1_000, stop_at_success=0.0)
+    summary = train(cfg)
+    assert summary["env_steps"] < 200
+    with (Path(cfg.output_dir) / "metrics.csv").open() as f:
+        assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100]
+    # the run counts as finished: training it again adds nothing
+    assert train(cfg)["env_steps"] == summary["env_steps"]
+
+
+def test_sac_networks_see_the_maze_box_scaled_to_unit_range(tmp_path):
+    run = build_run(tiny_cfg(tmp_path))
+    maze = run.train_env.base_env._env.unwrapped
+    scaler = run.trainer.loss_module.qvalue_network.module
+    corners = torch.as_tensor(np.stack([maze.goal_low, maze.goal_high]), dtype=torch.float32)
+    torch.testing.assert_close(scaler._scale(1, corners), torch.tensor([[-1.0, -1.0], [1.0, 1.0]]))
+    unscaled = build_run(tiny_cfg(tmp_path, scale_inputs=False, output_dir=str(tmp_path / "raw")))
+    assert not hasattr(unscaled.trainer.loss_module.qvalue_network.module, "_scale")

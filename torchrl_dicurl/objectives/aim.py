@@ -16,6 +16,9 @@ from torchrl_dicurl.objectives.common import get_required
 
 logger = logging.getLogger(__name__)
 
+REWARD_NORMALIZATIONS = ("max", "mean")
+"""How :class:`AIMLoss` turns potentials into rewards; see its docstring."""
+
 __all__ = ["AIMLoss"]
 
 
@@ -32,10 +35,18 @@ class AIMLoss(LossModule):
     penalty keeps it 1-Lipschitz in the time-step quasi-metric (one transition changes it by at
     most ``m``), so ``f`` increases along trajectories that progress towards ``g``.
 
-    Each forward also stores ``mu = mean f(ag', g)`` and ``sigma = std f(ag', g)`` of the
-    batch in the buffers ``reward_mean`` / ``reward_std`` (only in training mode, without
-    grad). :meth:`reward` then gives the SAC reward ``(f(ag, g) - mu) / (2 sigma)``
-    with mu, sigma "from the last AIM update".
+    Each forward (in training mode, without grad) also stores the reward statistics ``mu`` and
+    ``sigma`` of its batch in the buffers ``reward_mean`` / ``reward_std``; :meth:`reward`
+    then gives the SAC reward ``(f(ag, g) - mu) / (2 sigma)`` with mu, sigma "from the last
+    AIM update". How they are taken is ``reward_normalization``:
+
+    * ``"max"`` (default, the authors' code): over the potentials of the jittered goals and
+      the visited goals ``f(ag, g)``, ``mu = max + offset`` and ``sigma = std + offset``.
+      Every reward is then (nearly) non-positive, so ending the episode at the goal, as the
+      mazes do, is what the agent wants: with positive rewards near the goal, reaching it
+      would forfeit them and the policy learns to hover just outside the success radius.
+    * ``"mean"``: ``mu = mean f(ag', g)``, ``sigma = std f(ag', g)`` (a zero-mean reward;
+      only sensible without termination on success).
 
     The ``potential`` should be the **same object** read by
     :class:`~torchrl_dicurl.transforms.AIMRewardTransform` and by
@@ -51,6 +62,10 @@ class AIMLoss(LossModule):
         goal_noise_std (float, optional): std of the Gaussian jitter on the desired goal.
             Defaults to 0.1.
         smoothness_margin (float, optional): the margin ``m``. Defaults to 0.1.
+        reward_normalization (str, optional): ``"max"`` or ``"mean"``, see above.
+            Defaults to ``"max"``.
+        reward_offset (float, optional): the offset added to ``mu`` and ``sigma`` under
+            ``"max"``. Defaults to 0.1 (the authors' value).
         reward_eps (float, optional): lower bound on ``sigma`` in :meth:`reward`.
             Defaults to ``1e-6``.
 
@@ -97,9 +112,18 @@ class AIMLoss(LossModule):
         lambda_: float = 25.0,
         goal_noise_std: float = 0.1,
         smoothness_margin: float = 0.1,
+        reward_normalization: str = "max",
+        reward_offset: float = 0.1,
         reward_eps: float = 1e-6,
     ) -> None:
         super().__init__()
+        if reward_normalization not in REWARD_NORMALIZATIONS:
+            raise ValueError(
+                f"reward_normalization must be one of {REWARD_NORMALIZATIONS}, "
+                f"got {reward_normalization!r}"
+            )
+        self.reward_normalization = reward_normalization
+        self.reward_offset = reward_offset
         self.potential = potential
         self.lambda_ = lambda_
         self.goal_noise_std = goal_noise_std
@@ -134,7 +158,7 @@ class AIMLoss(LossModule):
             ((f_next - f_now).abs() - self.smoothness_margin).clamp_min(0.0).pow(2).mean()
         )
         if self.training:
-            self._update_reward_stats(f_next)
+            self._update_reward_stats(f_now, f_next, f_goal)
         return TensorDict(
             {
                 "loss_aim": transport + self.lambda_ * penalty,
@@ -147,9 +171,14 @@ class AIMLoss(LossModule):
         )
 
     @torch.no_grad()
-    def _update_reward_stats(self, f_next: Tensor) -> None:
-        self.reward_mean.copy_(f_next.mean())
-        self.reward_std.copy_(f_next.std(correction=0) if f_next.numel() > 1 else 1.0)
+    def _update_reward_stats(self, f_now: Tensor, f_next: Tensor, f_goal: Tensor) -> None:
+        if self.reward_normalization == "max":
+            values = torch.cat([f_goal.reshape(-1), f_now.reshape(-1)])
+            self.reward_mean.copy_(values.max() + self.reward_offset)
+            self.reward_std.copy_(values.std(correction=0) + self.reward_offset)
+        else:
+            self.reward_mean.copy_(f_next.mean())
+            self.reward_std.copy_(f_next.std(correction=0) if f_next.numel() > 1 else 1.0)
         logger.debug(
             "AIM reward stats: mu=%.4f sigma=%.4f", self.reward_mean, self.reward_std
         )

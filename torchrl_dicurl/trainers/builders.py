@@ -5,12 +5,12 @@ thing) so the training script reads as a list of parts.
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
-from torch import nn
+from torch import Tensor, nn
 from torchrl.data import HERReplayBuffer, LazyTensorStorage
 from torchrl.envs import EnvBase
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
@@ -23,11 +23,52 @@ OBSERVATION_KEY = "observation"
 GOAL_KEY = "desired_goal"
 
 
+class ScaledInputs(nn.Module):
+    """Feeds ``(x_i - loc_i) / scale_i`` of each input to ``net`` (fixed, saved as buffers).
+
+    The networks then see inputs of order one while the TensorDict, the replay buffer, the
+    curriculum and the AIM potential all keep world coordinates (the authors normalise the
+    SAC inputs by the maze extents the same way).
+
+    Args:
+        net: the wrapped network, called with the scaled inputs.
+        scales: one ``(loc, scale)`` pair per input, or ``None`` for an input kept as is.
+
+    Examples:
+        >>> net = ScaledInputs(torch.nn.Identity(), [(torch.tensor([4.0]), torch.tensor([2.0]))])
+        >>> net(torch.tensor([[6.0]]))
+        tensor([[1.]])
+    """
+
+    def __init__(self, net: nn.Module, scales: Sequence[tuple[Tensor, Tensor] | None]) -> None:
+        super().__init__()
+        self.net = net
+        self.n_inputs = len(scales)
+        self.scaled = [pair is not None for pair in scales]
+        for i, pair in enumerate(scales):
+            if pair is not None:
+                loc, scale = (torch.as_tensor(x, dtype=torch.float32) for x in pair)
+                if (scale <= 0).any():
+                    raise ValueError(f"scales must be positive, got {scale.tolist()} for input {i}")
+                self.register_buffer(f"loc_{i}", loc)
+                self.register_buffer(f"scale_{i}", scale)
+
+    def forward(self, *inputs: Tensor) -> Tensor:
+        return self.net(*(self._scale(i, x) for i, x in enumerate(inputs)))
+
+    def _scale(self, i: int, x: Tensor) -> Tensor:
+        if i >= self.n_inputs or not self.scaled[i]:
+            return x  # e.g. the action fed to the Q network
+        return (x - getattr(self, f"loc_{i}")) / getattr(self, f"scale_{i}")
+
+
 def make_sac_networks(
     env: EnvBase,
     *,
     hidden_dim: int = 512,
     num_layers: int = 3,
+    observation_scale: tuple[Tensor, Tensor] | None = None,
+    goal_scale: tuple[Tensor, Tensor] | None = None,
     device: torch.device | str = "cpu",
 ) -> tuple[ProbabilisticActor, ValueOperator]:
     """Goal-conditioned SAC actor and Q network reading ``observation`` and ``desired_goal``.
@@ -40,6 +81,9 @@ def make_sac_networks(
         env: the (transformed) training env, read for its action spec.
         hidden_dim: width of each hidden layer (authors: 512).
         num_layers: number of hidden layers (authors: 3).
+        observation_scale: optional ``(loc, scale)`` the networks apply to the observation
+            (see :class:`ScaledInputs`); ``None`` feeds it unscaled.
+        goal_scale: the same for the goal.
         device: where the networks live.
 
     Returns:
@@ -56,10 +100,16 @@ def make_sac_networks(
     action_spec = env.full_action_spec[env.action_key]
     action_dim = action_spec.shape[-1]
     cells = [hidden_dim] * num_layers
+    scales = [observation_scale, goal_scale]
+
+    def mlp(out_features: int) -> nn.Module:
+        net = MLP(out_features=out_features, num_cells=cells, activation_class=nn.ReLU, device=device)
+        return ScaledInputs(net, scales).to(device) if any(scales) else net
+
     # MLP concatenates its inputs; nn.Sequential would not, hence two modules
     actor_net = TensorDictSequential(
         TensorDictModule(
-            MLP(out_features=2 * action_dim, num_cells=cells, activation_class=nn.ReLU, device=device),
+            mlp(2 * action_dim),
             in_keys=[OBSERVATION_KEY, GOAL_KEY],
             out_keys=["params"],
         ),
@@ -74,7 +124,7 @@ def make_sac_networks(
         return_log_prob=False,
     )
     qvalue = ValueOperator(
-        MLP(out_features=1, num_cells=cells, activation_class=nn.ReLU, device=device),
+        mlp(1),
         in_keys=[OBSERVATION_KEY, GOAL_KEY, "action"],
     )
     # Lazy layers get their shapes from one forward pass on a real reset.

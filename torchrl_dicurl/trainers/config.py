@@ -40,6 +40,7 @@ class DiCuRLConfig:
     # SAC (actor and twin critics 3 x 512 ReLU, one update per env step)
     hidden_dim: int = 512
     num_layers: int = 3
+    scale_inputs: bool = True  # positions and goals scaled by the maze extents, as the authors
     batch_size: int = 512
     lr: float = 1e-4
     gamma: float = 0.99
@@ -58,6 +59,7 @@ class DiCuRLConfig:
     aim_batch_size: int = 512
     aim_lr: float = 1e-4
     aim_lambda: float | None = None  # None: 25, or 50 on PointSpiralMaze
+    aim_reward_normalization: str = "max"  # max (authors, rewards <= 0) | mean
 
     # goal diffusion (Eq. 5-11) and selection (Eq. 12)
     diffusion_steps: int = 10
@@ -77,6 +79,7 @@ class DiCuRLConfig:
     # evaluation (10 deterministic episodes on the true desired goal every 1000 steps)
     eval_every_steps: int = 1_000
     eval_episodes: int = 10
+    stop_at_success: float | None = None  # e.g. 1.0: end the run at the first such evaluation
 
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 

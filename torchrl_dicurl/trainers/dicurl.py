@@ -84,6 +84,16 @@ def _make_proposer(cfg: DiCuRLConfig, diffusion: GoalDiffusion, maze: Any) -> Go
     return PassThroughGoalProposer()
 
 
+def _input_scales(maze: Any, state_dim: int) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    """Maps the maze box to [-1, 1] for the SAC networks: goals, and the position (the first
+    two state entries); heading and velocities are already of order one."""
+    low, high = (torch.as_tensor(x, dtype=torch.float32) for x in (maze.goal_low, maze.goal_high))
+    centre, half = (high + low) / 2, (high - low) / 2
+    obs_loc, obs_scale = torch.zeros(state_dim), torch.ones(state_dim)
+    obs_loc[: centre.numel()], obs_scale[: half.numel()] = centre, half
+    return {"observation_scale": (obs_loc, obs_scale), "goal_scale": (centre, half)}
+
+
 def _env_kwargs(cfg: DiCuRLConfig) -> dict[str, Any]:
     kwargs = dict(cfg.env_kwargs)
     if cfg.method == "sac_random_start":
@@ -137,10 +147,14 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
     train_env = base_env.append_transform(curriculum)
     eval_env = make_env(cfg.env, seed=cfg.seed + 10_000, device=cfg.device, **cfg.env_kwargs)
 
-    actor, qvalue = make_sac_networks(train_env, hidden_dim=cfg.hidden_dim, num_layers=cfg.num_layers, device=cfg.device)
+    actor, qvalue = make_sac_networks(
+        train_env, hidden_dim=cfg.hidden_dim, num_layers=cfg.num_layers, device=cfg.device,
+        **(_input_scales(maze, state_dim) if cfg.scale_inputs else {}),
+    )
     sac_loss, target_updater = make_sac_loss(actor, qvalue, gamma=cfg.gamma, tau=cfg.tau, alpha_init=cfg.alpha_init)
 
-    aim_loss = AIMLoss(AIMPotential(goal_dim), lambda_=cfg.resolved_aim_lambda)
+    aim_loss = AIMLoss(AIMPotential(goal_dim), lambda_=cfg.resolved_aim_lambda,
+                       reward_normalization=cfg.aim_reward_normalization)
     replay_buffer = make_her_replay_buffer(
         _replay_reward(cfg, aim_loss), capacity=cfg.buffer_capacity, her_ratio=cfg.her_ratio
     )
@@ -196,7 +210,7 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         ).register(trainer)
     evaluation = EvaluationHook(
         eval_env, actor, every_steps=cfg.eval_every_steps, episodes=cfg.eval_episodes,
-        max_steps=maze.maze.horizon, csv_path=output_dir / "metrics.csv",
+        max_steps=maze.maze.horizon, csv_path=output_dir / "metrics.csv", stop_at_success=cfg.stop_at_success,
     )
     evaluation.register(trainer)
     return DiCuRLRun(cfg, trainer, train_env, eval_env, curriculum, proposer, diffusion, aim_loss, evaluation, checkpoint_dir)
@@ -305,7 +319,7 @@ def train(cfg: DiCuRLConfig) -> dict[str, Any]:
     run = build_run(cfg)
     resume_if_possible(run)
     # a finished run resumed again would otherwise collect one more batch
-    if run.trainer.collected_frames < cfg.total_steps:
+    if run.trainer.collected_frames < cfg.total_steps and not run.evaluation.reached_stop():
         with stop_on_signals(run.trainer) as received:
             run.trainer.train()
         if received:

@@ -313,6 +313,8 @@ class EvaluationHook(TrainerHookBase):
         episodes: rollouts per evaluation (authors: 10).
         max_steps: rollout length (the maze horizon).
         csv_path: if given, every evaluation appends a row to this CSV file.
+        stop_at_success: if given, the first evaluation whose success rate reaches it asks the
+            trainer to stop (benchmarks of "steps to success" need nothing after it).
 
     Examples:
         >>> EvaluationHook(eval_env, actor, max_steps=100).register(trainer)  # doctest: +SKIP
@@ -330,8 +332,10 @@ class EvaluationHook(TrainerHookBase):
         max_steps: int = 100,
         csv_path: str | Path | None = None,
         success_key: str = "is_success",
+        stop_at_success: float | None = None,
     ) -> None:
         self.env = env
+        self.stop_at_success = stop_at_success
         self.policy = policy
         self.episodes = episodes
         self.max_steps = max_steps
@@ -371,7 +375,15 @@ class EvaluationHook(TrainerHookBase):
         self.history.append(row)
         self._append_csv(row)
         logger.info("eval at %d steps: success %.2f", frames, row["success_rate"])
+        if self.reached_stop():
+            self._trainer.request_stop(f"success rate {row['success_rate']:.2f} at {frames} env steps")
         return {"eval/success_rate": row["success_rate"], "eval/mean_final_distance": row["mean_final_distance"], "log_pbar": True}
+
+    def reached_stop(self) -> bool:
+        """Whether an evaluation so far reached ``stop_at_success``."""
+        if self.stop_at_success is None:
+            return False
+        return any(row["success_rate"] >= self.stop_at_success - 1e-9 for row in self.history)
 
     def _append_csv(self, row: dict[str, float]) -> None:
         if self.csv_path is None:
