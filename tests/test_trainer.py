@@ -90,15 +90,17 @@ def test_finished_run_is_not_trained_further_when_run_again(tmp_path):
 
 
 def test_checkpoint_reloads_identical_state_and_training_continues(tmp_path):
-    first = build_run(tiny_cfg(tmp_path, total_steps=200))
+    first = build_run(tiny_cfg(tmp_path, total_steps=200, aim_buffer_capacity=150))
     first.trainer.train()
+    saved_aim_rb = first.trainer._modules["aim"].replay_buffer.storage[:150].clone()
     saved_actor = {k: v.clone() for k, v in first.trainer.loss_module.actor_network_params.flatten_keys().items()}
     saved_diffusion = {k: v.clone() for k, v in first.diffusion.state_dict().items()}
     saved_pool = first.proposer.pool.clone()
     saved_rb = len(first.trainer._modules["replay_buffer"].replay_buffer)
 
-    second = build_run(tiny_cfg(tmp_path, total_steps=400))
+    second = build_run(tiny_cfg(tmp_path, total_steps=400, aim_buffer_capacity=150))
     assert resume_if_possible(second)
+    assert (second.trainer._modules["aim"].replay_buffer.storage[:150] == saved_aim_rb).all()
     assert second.trainer.collected_frames == first.trainer.collected_frames
     for k, v in second.trainer.loss_module.actor_network_params.flatten_keys().items():
         torch.testing.assert_close(v, saved_actor[k], rtol=0, atol=0)
@@ -216,6 +218,25 @@ def test_her_buffer_with_aim_reward_relabels_every_sampled_reward():
     assert (batch["desired_goal"] != 8.0).any()  # HER did relabel part of the batch
 
 
+def test_her_buffer_keeps_sampling_once_its_storage_is_full():
+    from tensordict import TensorDict
+
+    from torchrl_dicurl.trainers.builders import make_her_replay_buffer
+
+    rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=150)
+    for _ in range(4):  # fills the storage, then wraps around it twice
+        done = torch.zeros(100, 1, dtype=torch.bool)
+        done[9::10] = True
+        rb.extend(TensorDict({
+            "observation": torch.randn(100, 6), "achieved_goal": torch.randn(100, 2),
+            "desired_goal": torch.randn(100, 2),
+            "next": {"achieved_goal": torch.randn(100, 2), "reward": torch.zeros(100, 1),
+                     "done": done, "terminated": done},
+        }, [100]))
+        assert rb.sample(32).shape == (32,)
+    assert len(rb) == 150
+
+
 def test_aim_hook_updates_the_reward_statistics_used_by_the_replay_buffer(tmp_path):
     run = build_run(tiny_cfg(tmp_path, total_steps=200, method="sac"))
     assert run.aim_loss.training  # appending the reward transform to the buffer must not freeze it
@@ -280,3 +301,16 @@ def test_sac_networks_see_the_maze_box_scaled_to_unit_range(tmp_path):
     torch.testing.assert_close(scaler._scale(1, corners), torch.tensor([[-1.0, -1.0], [1.0, 1.0]]))
     unscaled = build_run(tiny_cfg(tmp_path, scale_inputs=False, output_dir=str(tmp_path / "raw")))
     assert not hasattr(unscaled.trainer.loss_module.qvalue_network.module, "_scale")
+
+
+def test_aim_trains_on_the_most_recent_transitions_only(tmp_path):
+    run = build_run(tiny_cfg(tmp_path, total_steps=300, aim_buffer_capacity=120))
+    run.trainer.train()
+    aim_rb, sac_rb = run.trainer._modules["aim"].replay_buffer, run.trainer._modules["replay_buffer"].replay_buffer
+    assert len(aim_rb) == 120 and len(sac_rb) == 300
+    recent = sac_rb.storage[180:300]["observation"]  # the last 120 written, in storage order
+    stored = aim_rb.storage[:120]["observation"]
+    # a circular buffer: the same transitions, rotated by where the write cursor stands
+    assert torch.equal(torch.sort(stored.reshape(-1)).values, torch.sort(recent.reshape(-1)).values)
+    shared = build_run(tiny_cfg(tmp_path, aim_buffer_capacity=0, output_dir=str(tmp_path / "shared")))
+    assert shared.trainer._modules["aim"].replay_buffer is shared.trainer._modules["replay_buffer"].replay_buffer

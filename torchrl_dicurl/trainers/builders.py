@@ -175,6 +175,22 @@ def make_sac_loss(
     return loss, SoftUpdate(loss, tau=tau)
 
 
+class _HERReplayBuffer(HERReplayBuffer):
+    """TorchRL's HER buffer, usable once its storage is full.
+
+    TorchRL 0.14.1 keys its episode-end cache on ``(len, last write cursor, is_full)`` and
+    compares keys with ``!=``; the cursor is a tensor, so once the storage is full (equal
+    lengths) the comparison raises "Boolean value of Tensor ... is ambiguous". The same key
+    with the cursor as a tuple compares as intended.
+    """
+
+    def _storage_cache_key(self, storage) -> tuple:
+        length, cursor, full = super()._storage_cache_key(storage)
+        if torch.is_tensor(cursor):
+            cursor = tuple(cursor.reshape(-1).tolist())
+        return length, cursor, full
+
+
 def make_her_replay_buffer(
     reward: Callable[[TensorDictBase], torch.Tensor] | AIMRewardTransform,
     *,
@@ -202,7 +218,7 @@ def make_her_replay_buffer(
         0.8
     """
     is_aim = isinstance(reward, AIMRewardTransform)
-    buffer = HERReplayBuffer(
+    buffer = _HERReplayBuffer(
         reward.reward_fn if is_aim else reward,
         her_ratio=her_ratio,
         strategy="future",

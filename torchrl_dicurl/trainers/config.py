@@ -60,6 +60,7 @@ class DiCuRLConfig:
     aim_lr: float = 1e-4
     aim_lambda: float | None = None  # None: 25, or 50 on PointSpiralMaze
     aim_reward_normalization: str = "max"  # max (authors, rewards <= 0) | mean
+    aim_buffer_capacity: int | None = None  # recent transitions the AIM trains on; None: 10k (20k Spiral); 0: SAC's buffer
 
     # goal diffusion (Eq. 5-11) and selection (Eq. 12)
     diffusion_steps: int = 10
@@ -100,6 +101,14 @@ class DiCuRLConfig:
     def uses_curriculum(self) -> bool:
         """Whether a diffusion proposer rewrites the training goals."""
         return self.method in ("dicurl", "dicurl_st")
+
+    @property
+    def resolved_aim_buffer_capacity(self) -> int:
+        """The AIM's own buffer of recent transitions: the authors kept 20,000 on the spiral
+        maze, 10,000 elsewhere (0: the AIM samples SAC's whole buffer)."""
+        if self.aim_buffer_capacity is not None:
+            return self.aim_buffer_capacity
+        return 20_000 if "Spiral" in self.env else 10_000
 
     @property
     def resolved_aim_lambda(self) -> float:

@@ -94,6 +94,16 @@ def _input_scales(maze: Any, state_dim: int) -> dict[str, tuple[torch.Tensor, to
     return {"observation_scale": (obs_loc, obs_scale), "goal_scale": (centre, half)}
 
 
+def _recent_buffer(cfg: DiCuRLConfig, capacity: int):
+    """The AIM's buffer of the last ``capacity`` transitions, HER-relabelled like SAC's (Eq. 4
+    reads no reward, so relabelled transitions keep the stored one)."""
+
+    def stored_reward(td):
+        return td["next", "reward"]
+
+    return make_her_replay_buffer(stored_reward, capacity=capacity, her_ratio=cfg.her_ratio)
+
+
 def _env_kwargs(cfg: DiCuRLConfig) -> dict[str, Any]:
     kwargs = dict(cfg.env_kwargs)
     if cfg.method == "sac_random_start":
@@ -191,8 +201,11 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
     trainer.register_op("post_optim", TargetNetUpdaterHook(target_updater))
     if cfg.reward == "aim" or cfg.uses_curriculum:
         aim_optimizer = torch.optim.Adam(aim_loss.parameters(), lr=cfg.aim_lr)
-        AIMHook(aim_loss, aim_optimizer, replay_buffer, every_steps=cfg.aim_every_steps,
-                iterations=cfg.aim_iterations, batch_size=cfg.aim_batch_size).register(trainer)
+        capacity = cfg.resolved_aim_buffer_capacity
+        aim_buffer = _recent_buffer(cfg, capacity) if capacity else replay_buffer
+        AIMHook(aim_loss, aim_optimizer, aim_buffer, every_steps=cfg.aim_every_steps,
+                iterations=cfg.aim_iterations, batch_size=cfg.aim_batch_size,
+                fills_buffer=aim_buffer is not replay_buffer).register(trainer)
     if cfg.uses_curriculum:
         diffusion_loss = DiffusionGoalLoss(diffusion, sac_loss, aim_loss, xi_d=cfg.xi_d, xi_q=cfg.xi_q, xi_r=cfg.xi_r)
         CurriculumHook(

@@ -236,14 +236,20 @@ class AIMHook(TrainerHookBase):
     Args:
         loss: the :class:`~torchrl_dicurl.objectives.AIMLoss`.
         optimizer: optimiser over the potential's parameters only.
-        replay_buffer: the SAC replay buffer; its samples carry HER-relabelled goals, so the
-            potential learns about goals the agent has reached.
+        replay_buffer: a HER buffer: its samples carry relabelled goals, so the potential
+            learns about goals the agent has reached.
         every_steps: period in env steps (authors: 1000).
         iterations: optimiser steps per update (authors: 10).
         batch_size: transitions per step (authors: 512).
+        fills_buffer: the hook writes each collected batch into ``replay_buffer`` itself and
+            checkpoints it. Use it for a buffer of the AIM's own: the authors train the
+            potential on the most recent transitions only (10,000 on the U- and N-maze), so
+            it forgets the early visits and pushes down where the agent is *now*, e.g. a
+            corner it got stuck in. Leave it False for a buffer another hook fills.
 
     Examples:
-        >>> AIMHook(aim_loss, optimizer, rb).register(trainer)  # doctest: +SKIP
+        >>> recent = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=10_000)  # doctest: +SKIP
+        >>> AIMHook(aim_loss, optimizer, recent, fills_buffer=True).register(trainer)  # doctest: +SKIP
     """
 
     def __init__(
@@ -255,15 +261,22 @@ class AIMHook(TrainerHookBase):
         every_steps: int = 1000,
         iterations: int = 10,
         batch_size: int = 512,
+        fills_buffer: bool = False,
     ) -> None:
         self.loss = loss
         self.optimizer = optimizer
         self.replay_buffer = replay_buffer
+        self.fills_buffer = fills_buffer
         self.iterations = iterations
         self.batch_size = batch_size
         self._period = _Periodic(every_steps)
         self._trainer: Trainer | None = None
         self.last_metrics: dict[str, float] = {}
+
+    def extend(self, batch: TensorDictBase) -> TensorDictBase:
+        """``batch_process`` op (with ``fills_buffer``): stores the collected transitions."""
+        self.replay_buffer.extend(batch.reshape(-1))
+        return batch
 
     def __call__(self) -> None:
         """``post_steps`` op."""
@@ -286,14 +299,21 @@ class AIMHook(TrainerHookBase):
         return metrics or None
 
     def state_dict(self) -> dict[str, Any]:
-        return {"optimizer": self.optimizer.state_dict(), "last": self._period.last}
+        state = {"optimizer": self.optimizer.state_dict(), "last": self._period.last}
+        if self.fills_buffer:
+            state["replay_buffer"] = self.replay_buffer.state_dict()
+        return state
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.optimizer.load_state_dict(state_dict["optimizer"])
         self._period.last = int(state_dict["last"])
+        if self.fills_buffer:
+            self.replay_buffer.load_state_dict(state_dict["replay_buffer"])
 
     def register(self, trainer: Trainer, name: str = "aim") -> None:
         self._trainer = trainer
+        if self.fills_buffer:
+            trainer.register_op("batch_process", self.extend)
         trainer.register_op("post_steps", self)
         trainer.register_op("post_steps_log", self.log)
         trainer.register_module(name, self)
