@@ -206,3 +206,16 @@ def test_transform_keeps_reward_shape_and_reports_missing_keys():
         transform(transitions(8).exclude("desired_goal"))
     with pytest.raises(ValueError):
         AIMRewardTransform(loss_fn, in_keys=("a",))
+
+
+def test_goal_scale_feeds_the_members_scaled_goals():
+    loc, scale = torch.tensor([4.0, 8.0]), torch.tensor([6.0, 10.0])
+    torch.manual_seed(0)
+    scaled = AIMPotential(GOAL_DIM, goal_scale=(loc, scale))
+    torch.manual_seed(0)
+    plain = AIMPotential(GOAL_DIM)  # same member weights
+    achieved, goal = torch.randn(16, 2) * 8, torch.tensor([0.0, 16.0])
+    torch.testing.assert_close(scaled(achieved, goal), plain((achieved - loc) / scale, (goal - loc) / scale))
+    assert "goal_loc" in scaled.state_dict()
+    with pytest.raises(ValueError, match="positive"):
+        AIMPotential(GOAL_DIM, goal_scale=(loc, torch.tensor([1.0, 0.0])))

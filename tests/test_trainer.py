@@ -293,14 +293,17 @@ def test_stop_at_success_ends_the_run_at_the_first_such_evaluation(tmp_path):
     assert train(cfg)["env_steps"] == summary["env_steps"]
 
 
-def test_sac_networks_see_the_maze_box_scaled_to_unit_range(tmp_path):
+def test_sac_and_aim_see_the_maze_box_scaled_to_unit_range(tmp_path):
     run = build_run(tiny_cfg(tmp_path))
     maze = run.train_env.base_env._env.unwrapped
     scaler = run.trainer.loss_module.qvalue_network.module
     corners = torch.as_tensor(np.stack([maze.goal_low, maze.goal_high]), dtype=torch.float32)
     torch.testing.assert_close(scaler._scale(1, corners), torch.tensor([[-1.0, -1.0], [1.0, 1.0]]))
+    potential = run.aim_loss.potential
+    torch.testing.assert_close((corners - potential.goal_loc) / potential.goal_scale, torch.tensor([[-1.0, -1.0], [1.0, 1.0]]))
     unscaled = build_run(tiny_cfg(tmp_path, scale_inputs=False, output_dir=str(tmp_path / "raw")))
     assert not hasattr(unscaled.trainer.loss_module.qvalue_network.module, "_scale")
+    assert unscaled.aim_loss.potential.goal_loc is None
 
 
 def test_aim_trains_on_the_most_recent_transitions_only(tmp_path):

@@ -31,6 +31,11 @@ class AIMPotential(nn.Module):
         goal_dim (int): size of the goal space.
         hidden_dim (int, optional): width of the hidden layers. Defaults to 64.
         ensemble_size (int, optional): number of members. Defaults to 5.
+        goal_scale (tuple of Tensors, optional): ``(loc, scale)``; both goals enter the
+            members as ``(x - loc) / scale``. The authors map the maze box to [-1, 1] this
+            way; unscaled maze coordinates (up to 18) saturate half the tanh units at
+            initialisation and the potential stays a ramp across the maze instead of
+            peaking at the goal. Defaults to ``None`` (unscaled).
 
     Examples:
         >>> potential = AIMPotential(goal_dim=2)
@@ -42,11 +47,22 @@ class AIMPotential(nn.Module):
         torch.Size([5, 16, 1])
     """
 
-    def __init__(self, goal_dim: int, hidden_dim: int = 64, ensemble_size: int = 5) -> None:
+    def __init__(
+        self,
+        goal_dim: int,
+        hidden_dim: int = 64,
+        ensemble_size: int = 5,
+        goal_scale: tuple[Tensor, Tensor] | None = None,
+    ) -> None:
         super().__init__()
         if ensemble_size < 1:
             raise ValueError(f"ensemble_size must be >= 1, got {ensemble_size}.")
         self.goal_dim = goal_dim
+        loc, scale = (None, None) if goal_scale is None else (torch.as_tensor(x, dtype=torch.float32) for x in goal_scale)
+        if scale is not None and (scale <= 0).any():
+            raise ValueError(f"goal_scale's scale must be positive, got {scale.tolist()}.")
+        self.register_buffer("goal_loc", loc)
+        self.register_buffer("goal_scale", scale)
         self.members = nn.ModuleList(
             MLP(
                 in_features=2 * goal_dim,
@@ -69,6 +85,8 @@ class AIMPotential(nn.Module):
             )
         achieved_goal, goal = torch.broadcast_tensors(achieved_goal, goal)
         pair = torch.cat([achieved_goal, goal], dim=-1)
+        if self.goal_loc is not None:
+            pair = (pair - self.goal_loc.repeat(2)) / self.goal_scale.repeat(2)
         return torch.stack([member(pair) for member in self.members])
 
     def forward(self, achieved_goal: Tensor, goal: Tensor) -> Tensor:

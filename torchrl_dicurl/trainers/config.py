@@ -40,7 +40,7 @@ class DiCuRLConfig:
     # SAC (actor and twin critics 3 x 512 ReLU, one update per env step)
     hidden_dim: int = 512
     num_layers: int = 3
-    scale_inputs: bool = True  # positions and goals scaled by the maze extents, as the authors
+    scale_inputs: bool = True  # SAC and AIM see positions and goals scaled by the maze box, as the authors
     batch_size: int = 512
     lr: float = 1e-4
     gamma: float = 0.99

@@ -85,8 +85,8 @@ def _make_proposer(cfg: DiCuRLConfig, diffusion: GoalDiffusion, maze: Any) -> Go
 
 
 def _input_scales(maze: Any, state_dim: int) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-    """Maps the maze box to [-1, 1] for the SAC networks: goals, and the position (the first
-    two state entries); heading and velocities are already of order one."""
+    """Maps the maze box to [-1, 1] for the SAC networks and the AIM potential: goals, and the
+    position (the first two state entries); heading and velocities are already of order one."""
     low, high = (torch.as_tensor(x, dtype=torch.float32) for x in (maze.goal_low, maze.goal_high))
     centre, half = (high + low) / 2, (high - low) / 2
     obs_loc, obs_scale = torch.zeros(state_dim), torch.ones(state_dim)
@@ -157,13 +157,13 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
     train_env = base_env.append_transform(curriculum)
     eval_env = make_env(cfg.env, seed=cfg.seed + 10_000, device=cfg.device, **cfg.env_kwargs)
 
+    scales = _input_scales(maze, state_dim) if cfg.scale_inputs else {}
     actor, qvalue = make_sac_networks(
-        train_env, hidden_dim=cfg.hidden_dim, num_layers=cfg.num_layers, device=cfg.device,
-        **(_input_scales(maze, state_dim) if cfg.scale_inputs else {}),
+        train_env, hidden_dim=cfg.hidden_dim, num_layers=cfg.num_layers, device=cfg.device, **scales
     )
     sac_loss, target_updater = make_sac_loss(actor, qvalue, gamma=cfg.gamma, tau=cfg.tau, alpha_init=cfg.alpha_init)
 
-    aim_loss = AIMLoss(AIMPotential(goal_dim), lambda_=cfg.resolved_aim_lambda,
+    aim_loss = AIMLoss(AIMPotential(goal_dim, goal_scale=scales.get("goal_scale")), lambda_=cfg.resolved_aim_lambda,
                        reward_normalization=cfg.aim_reward_normalization)
     replay_buffer = make_her_replay_buffer(
         _replay_reward(cfg, aim_loss), capacity=cfg.buffer_capacity, her_ratio=cfg.her_ratio
