@@ -1,4 +1,4 @@
-"""TorchRL factory for the point mazes."""
+"""TorchRL factory for the point mazes and the Fetch variants."""
 from __future__ import annotations
 
 import torch
@@ -7,7 +7,7 @@ from torchrl.envs import Compose, DoubleToFloat, StepCounter, TransformedEnv, de
 from torchrl.envs.libs.gym import GymEnv
 
 from torchrl_dicurl.envs.layouts import get_maze
-from torchrl_dicurl.envs.registration import register_envs
+from torchrl_dicurl.envs.registration import FETCH_TASKS, register_envs
 
 __all__ = ["make_env"]
 
@@ -19,7 +19,7 @@ def make_env(
     device: str | torch.device = "cpu",
     **env_kwargs,
 ) -> TransformedEnv:
-    """Build a point maze as a TorchRL environment.
+    """Build a point maze or a Fetch task as a TorchRL environment.
 
     A :class:`~torchrl.envs.libs.gym.GymEnv` over the registered gymnasium id (so the
     horizon's ``TimeLimit`` applies), with ``is_success`` read from the info dict into
@@ -32,21 +32,26 @@ def make_env(
 
     Args:
         name (str, optional): ``"PointUMaze"``, ``"PointNMaze"``, ``"PointSpiralMaze"``
-            or their ``-v0`` ids. Defaults to ``"PointUMaze"``.
+            or their ``-v0`` ids, or ``"FetchPush"`` / ``"FetchPickAndPlace"`` (the
+            harder goal area of :mod:`torchrl_dicurl.envs.fetch`, ids
+            ``DiCuRLFetchPush-v0`` / ``DiCuRLFetchPickAndPlace-v0``). Defaults to
+            ``"PointUMaze"``.
 
     Keyword Args:
         seed (int, optional): seed the env (``env.set_seed``).
         device (str or torch.device, optional): device of the tensordicts. Defaults
             to ``"cpu"``.
-        **env_kwargs: passed to :class:`~torchrl_dicurl.envs.PointMazeEnv` through
-            ``gym.make`` (``reward_type``, ``terminate_on_success``,
-            ``desired_goal_noise``, ``allow_infeasible_goals``, ``render_mode``, ...).
+        **env_kwargs: passed through ``gym.make`` to
+            :class:`~torchrl_dicurl.envs.PointMazeEnv` (``reward_type``,
+            ``terminate_on_success``, ``desired_goal_noise``,
+            ``allow_infeasible_goals``, ``render_mode``, ...) or to the Fetch env
+            (``reward_type``, ``render_mode``).
 
     Returns:
         The :class:`~torchrl.envs.TransformedEnv`.
 
     Raises:
-        ValueError: unknown maze name (the message lists the known ones).
+        ValueError: unknown env name (the message lists the known mazes).
 
     Examples:
         >>> from torchrl.envs.utils import check_env_specs
@@ -58,13 +63,24 @@ def make_env(
         >>> td = env.reset(options={"goal": [8.0, 0.0]})
         >>> td["desired_goal"]
         tensor([8., 0.])
+        >>> fetch = make_env("FetchPush", seed=0)
+        >>> fetch.reset()["observation"].shape
+        torch.Size([25])
     """
-    maze = get_maze(name)
+    env_id = _fetch_id(name) or get_maze(name).env_id
     register_envs()  # a fresh worker process may not have imported the package
-    base = GymEnv(maze.env_id, device=device, **env_kwargs)
+    base = GymEnv(env_id, device=device, **env_kwargs)
     reader = default_info_dict_reader(["is_success"], spec=[Unbounded(shape=(), dtype=torch.bool, device=device)])
     base.set_info_dict_reader(reader)
     env = TransformedEnv(base, Compose(DoubleToFloat(), StepCounter()))
     if seed is not None:
         env.set_seed(seed)
     return env
+
+
+def _fetch_id(name: str) -> str | None:
+    """The gymnasium id of a Fetch variant named by short name or id, else ``None``."""
+    for short, (env_id, _) in FETCH_TASKS.items():
+        if name in (short, env_id):
+            return env_id
+    return None

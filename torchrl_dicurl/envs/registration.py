@@ -5,15 +5,25 @@ import gymnasium as gym
 
 from torchrl_dicurl.envs.layouts import MAZES
 
-__all__ = ["register_envs"]
+__all__ = ["FETCH_HORIZON", "FETCH_TASKS", "register_envs"]
 
 _ENTRY_POINT = "torchrl_dicurl.envs.point_maze:PointMazeEnv"
+#: gymnasium-robotics' Fetch horizon.
+FETCH_HORIZON = 50
+#: Our short names -> (gymnasium id, entry point) of the Fetch variants. Entry points are
+#: strings, so gymnasium-robotics is only imported when a Fetch env is made.
+FETCH_TASKS: dict[str, tuple[str, str]] = {
+    "FetchPush": ("DiCuRLFetchPush-v0", "torchrl_dicurl.envs.fetch:FetchPushHardEnv"),
+    "FetchPickAndPlace": ("DiCuRLFetchPickAndPlace-v0", "torchrl_dicurl.envs.fetch:FetchPickAndPlaceHardEnv"),
+}
 
 
 def register_envs() -> None:
-    """Register ``PointUMaze-v0``, ``PointNMaze-v0`` and ``PointSpiralMaze-v0`` (idempotent).
+    """Register the point mazes and the Fetch variants with gymnasium (idempotent).
 
-    ``max_episode_steps`` is each maze's horizon (100, 100, 200). Called when
+    ``PointUMaze-v0``, ``PointNMaze-v0`` and ``PointSpiralMaze-v0`` get each maze's horizon
+    (100, 100, 200) as ``max_episode_steps``; ``DiCuRLFetchPush-v0`` and
+    ``DiCuRLFetchPickAndPlace-v0`` (:mod:`torchrl_dicurl.envs.fetch`) get 50. Called when
     :mod:`torchrl_dicurl.envs` is imported.
 
     Examples:
@@ -21,6 +31,8 @@ def register_envs() -> None:
         >>> register_envs()
         >>> gym.spec("PointSpiralMaze-v0").max_episode_steps
         200
+        >>> gym.spec("DiCuRLFetchPush-v0").max_episode_steps
+        50
     """
     for maze in MAZES.values():
         if maze.env_id in gym.registry:
@@ -31,3 +43,6 @@ def register_envs() -> None:
             kwargs={"maze": maze.name},
             max_episode_steps=maze.horizon,
         )
+    for env_id, entry_point in FETCH_TASKS.values():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=FETCH_HORIZON)

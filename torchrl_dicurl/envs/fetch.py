@@ -1,0 +1,199 @@
+"""FetchPush and FetchPickAndPlace with the paper's harder goal area (Supp. E, Fig. 16c-d).
+
+Subclasses of gymnasium-robotics 1.4.2's ``-v4`` Fetch envs (the ``mujoco`` bindings) that
+only change where the object starts and where the desired goal is drawn:
+
+* **object**: on the near table edge, ``y = gripper_y - 0.15`` and
+  ``x = gripper_x + U(-0.15, 0.15)`` (a line segment; Fig. 16's yellow area);
+* **desired goal**: uniform in a 0.2 x 0.2 m square centred on ``(1.3, 1.0)`` at the far
+  edge of the table, on the table surface (Fig. 16's blue area); PickAndPlace lifts it by
+  ``U(0, 0.45)`` half of the time.
+
+Everything else (25-D observation, 4-D action, sparse reward ``-(d > 0.05)``, 50-step
+``TimeLimit``, no termination) is gymnasium-robotics'. As for the mazes, ``reset(options=
+{"goal": g})`` sets the episode's desired goal and ``sample_desired_goals(n)`` draws from
+the desired-goal distribution.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium_robotics.envs.fetch.pick_and_place import MujocoFetchPickAndPlaceEnv
+from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
+
+__all__ = [
+    "FetchGoalAreaMixin",
+    "FetchPickAndPlaceHardEnv",
+    "FetchPushHardEnv",
+    "GOAL_CENTRE",
+    "GOAL_HALF_WIDTH",
+    "LIFT_HEIGHT",
+    "OBJECT_X_RANGE",
+    "OBJECT_Y_OFFSET",
+    "TABLE_XY_HIGH",
+    "TABLE_XY_LOW",
+]
+
+#: Centre ``(x, y)`` of the desired-goal square (the far table edge).
+GOAL_CENTRE = (1.3, 1.0)
+#: Half-width of the desired-goal square (0.2 x 0.2 m).
+GOAL_HALF_WIDTH = 0.1
+#: PickAndPlace goals are lifted by ``U(0, LIFT_HEIGHT)`` half of the time.
+LIFT_HEIGHT = 0.45
+#: The object starts ``OBJECT_Y_OFFSET`` from the gripper in y (the near edge) ...
+OBJECT_Y_OFFSET = -0.15
+#: ... and within ``+-OBJECT_X_RANGE`` of it in x.
+OBJECT_X_RANGE = 0.15
+#: The table top (``table0`` in gymnasium-robotics' push.xml: centre (1.3, 0.75), half
+#: sizes (0.25, 0.35)); goals must lie above it.
+TABLE_XY_LOW = (1.05, 0.40)
+TABLE_XY_HIGH = (1.55, 1.10)
+#: How far below / above the resting object height a goal may lie on the table.
+_Z_TOLERANCE = 0.025
+
+
+class FetchGoalAreaMixin:
+    """The harder goal area and the goal setter, on top of a gymnasium-robotics Fetch env.
+
+    Mixed in before the gymnasium-robotics class, it overrides ``_sample_goal`` (goal
+    square, lift), ``_reset_sim`` (object on the near edge), ``reset`` (the ``"goal"``
+    option) and ``_is_success`` (a numpy bool, which TorchRL's info reader expects).
+
+    Attributes set at construction: ``goal_low`` / ``goal_high``, the box every goal must
+    lie in (the table top in x, y; the table surface, or up to the lift height for
+    PickAndPlace, in z).
+    """
+
+    lift_goals: bool = False
+
+    def _init_goal_area(self) -> None:
+        z = float(self.height_offset)
+        z_high = z + (LIFT_HEIGHT if self.lift_goals else 0.0) + _Z_TOLERANCE
+        self._goal_low = np.array([*TABLE_XY_LOW, z - _Z_TOLERANCE])
+        self._goal_high = np.array([*TABLE_XY_HIGH, z_high])
+
+    @property
+    def goal_low(self) -> np.ndarray:
+        """Lower corner of the goal box ``(x, y, z)``."""
+        return self._goal_low.copy()
+
+    @property
+    def goal_high(self) -> np.ndarray:
+        """Upper corner of the goal box ``(x, y, z)``."""
+        return self._goal_high.copy()
+
+    # ------------------------------------------------------------ sampling
+    def sample_desired_goals(self, n: int) -> np.ndarray:
+        """Draw ``n`` goals from the desired-goal distribution, ``(n, 3)``.
+
+        Uniform in the 0.2 x 0.2 m square around :data:`GOAL_CENTRE` on the table
+        surface; for PickAndPlace each goal is lifted by ``U(0, 0.45)`` with probability
+        one half.
+        """
+        centre = np.asarray(GOAL_CENTRE)
+        xy = centre + self.np_random.uniform(-GOAL_HALF_WIDTH, GOAL_HALF_WIDTH, size=(n, 2))
+        z = np.full((n, 1), float(self.height_offset))
+        if self.lift_goals:
+            lifted = self.np_random.uniform(size=(n, 1)) < 0.5
+            z = z + lifted * self.np_random.uniform(0.0, LIFT_HEIGHT, size=(n, 1))
+        return np.concatenate([xy, z], axis=-1)
+
+    def sample_initial_achieved_goals(self, n: int) -> np.ndarray:
+        """Draw ``n`` object start positions (the initial achieved goals), ``(n, 3)``."""
+        gripper = self.initial_gripper_xpos
+        x = gripper[0] + self.np_random.uniform(-OBJECT_X_RANGE, OBJECT_X_RANGE, size=(n, 1))
+        y = np.full((n, 1), gripper[1] + OBJECT_Y_OFFSET)
+        z = np.full((n, 1), float(self.height_offset))
+        return np.concatenate([x, y, z], axis=-1)
+
+    def _sample_goal(self) -> np.ndarray:
+        return self.sample_desired_goals(1)[0]
+
+    def _reset_sim(self) -> bool:
+        # gymnasium-robotics' reset with its object draw, then the object moved to the edge
+        super()._reset_sim()
+        object_qpos = self._utils.get_joint_qpos(self.model, self.data, "object0:joint")
+        object_qpos[:2] = self.sample_initial_achieved_goals(1)[0, :2]
+        self._utils.set_joint_qpos(self.model, self.data, "object0:joint", object_qpos)
+        self._mujoco.mj_forward(self.model, self.data)
+        return True
+
+    # ------------------------------------------------------------ goal setter
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """Start an episode; ``options={"goal": array (3,)}`` sets its desired goal.
+
+        Raises:
+            ValueError: an unknown option, or a goal of the wrong shape, not finite, or
+                outside ``[goal_low, goal_high]``.
+        """
+        options = options or {}
+        unknown = set(options) - {"goal"}
+        if unknown:
+            raise ValueError(f"Unknown reset options {sorted(unknown)}; accepted: 'goal'")
+        goal = options.get("goal")
+        goal = None if goal is None else self.validate_goal(goal)
+        obs, info = super().reset(seed=seed)
+        if goal is not None:
+            self.goal = goal
+            obs = self._get_obs()
+        return obs, info
+
+    def validate_goal(self, goal: Any) -> np.ndarray:
+        """``goal`` as a float64 ``(3,)`` array, or a ValueError saying what is wrong."""
+        goal = np.asarray(goal, dtype=np.float64)
+        if goal.shape != (3,):
+            raise ValueError(f"goal must have shape (3,) (x, y, z), got shape {goal.shape}")
+        if not np.all(np.isfinite(goal)):
+            raise ValueError(f"goal must be finite, got {goal}")
+        if np.any(goal < self._goal_low) or np.any(goal > self._goal_high):
+            raise ValueError(
+                f"goal {goal.tolist()} is outside the table's goal box "
+                f"[{self._goal_low.round(4).tolist()}, {self._goal_high.round(4).tolist()}]"
+            )
+        return goal
+
+    def _is_success(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+        distance = np.linalg.norm(np.asarray(achieved_goal) - np.asarray(desired_goal), axis=-1)
+        # a numpy bool (not float32): TorchRL's info reader reads it into a bool spec
+        return np.bool_(distance < self.distance_threshold)
+
+
+class FetchPushHardEnv(FetchGoalAreaMixin, MujocoFetchPushEnv):
+    """FetchPush-v4 with the harder goal area (``DiCuRLFetchPush-v0``).
+
+    Keyword arguments go to gymnasium-robotics' ``MujocoFetchPushEnv``
+    (``reward_type``, ``render_mode``, ...).
+
+    Examples:
+        >>> env = FetchPushHardEnv()
+        >>> obs, _ = env.reset(seed=0, options={"goal": [1.3, 1.0, env.height_offset]})
+        >>> obs["observation"].shape, obs["desired_goal"][:2].tolist()
+        ((25,), [1.3, 1.0])
+        >>> env.sample_desired_goals(4).shape
+        (4, 3)
+    """
+
+    lift_goals = False
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._init_goal_area()
+
+
+class FetchPickAndPlaceHardEnv(FetchGoalAreaMixin, MujocoFetchPickAndPlaceEnv):
+    """FetchPickAndPlace-v4 with the harder goal area, goals lifted half of the time
+    (``DiCuRLFetchPickAndPlace-v0``).
+
+    Examples:
+        >>> env = FetchPickAndPlaceHardEnv()
+        >>> goals = env.sample_desired_goals(1000)
+        >>> bool((goals[:, 2] > env.height_offset + 1e-6).mean() > 0.4)  # about half lifted
+        True
+    """
+
+    lift_goals = True
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._init_goal_area()
