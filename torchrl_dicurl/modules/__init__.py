@@ -1,4 +1,4 @@
-"""Networks: the conditional goal diffusion model and the AIM potential."""
+"""Networks: the conditional goal diffusion model, the AIM potential, input normalisation."""
 from __future__ import annotations
 
 from torchrl_dicurl.modules.aim import AIMPotential
@@ -9,11 +9,14 @@ from torchrl_dicurl.modules.diffusion import (
     SinusoidalTimeEmbedding,
     vp_beta_schedule,
 )
+from torchrl_dicurl.modules.normalization import NormalizedInputs, RunningNormalizer
 
 __all__ = [
     "AIMPotential",
     "GoalDenoiser",
     "GoalDiffusion",
+    "NormalizedInputs",
+    "RunningNormalizer",
     "SinusoidalTimeEmbedding",
     "linear_beta_schedule",
     "vp_beta_schedule",

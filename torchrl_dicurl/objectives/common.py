@@ -1,8 +1,14 @@
 """What this project's loss modules share."""
 from __future__ import annotations
 
-from tensordict import TensorDictBase
+from typing import Literal
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
 from torch import Tensor
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives.common import LossModule
 
 
@@ -29,3 +35,78 @@ def get_required(loss: LossModule, tensordict: TensorDictBase, name: str) -> Ten
             f"(keys: {list(tensordict.keys(True, True))}); change it with set_keys({name}=...)."
         )
     return value
+
+
+def agent_q_value(
+    agent_loss: LossModule,
+    state: Tensor,
+    goal: Tensor,
+    *,
+    context: TensorDictBase | None = None,
+    observation_key: NestedKey = "observation",
+    goal_key: NestedKey = "desired_goal",
+    random_action: bool = False,
+    reduction: Literal["min", "mean"] = "min",
+) -> Tensor:
+    """``Q(s, g, pi(s, g))`` of a goal-conditioned agent with its parameters detached.
+
+    Differentiable in ``goal`` and ``state`` (the diffusion loss's Q term, Eq. 11); no agent
+    parameter receives a gradient. Works with TorchRL's ``SACLoss`` (an ensemble of
+    critics, reduced with ``reduction``) and ``DDPGLoss`` (one critic). The action is the
+    actor's deterministic one unless ``random_action``; HGG's value term uses the same.
+
+    Args:
+        agent_loss: the agent's ``SACLoss`` or ``DDPGLoss``.
+        state: ``(*B, obs_dim)``.
+        goal: ``(*B, goal_dim)``.
+        context: further inputs the networks read are taken from it.
+        observation_key, goal_key: where the networks read state and goal.
+        random_action: sample the action instead of the deterministic one.
+        reduction: ``"min"`` or ``"mean"`` over the critics.
+
+    Returns:
+        ``(*B, 1)`` values.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> from torchrl_dicurl.trainers.builders import make_ddpg_loss, make_ddpg_networks
+        >>> loss, _ = make_ddpg_loss(*make_ddpg_networks(make_env("FetchPush"), hidden_dim=16))
+        >>> agent_q_value(loss, torch.zeros(7, 25), torch.zeros(7, 3)).shape
+        torch.Size([7, 1])
+    """
+    action_key = agent_loss.tensor_keys.action
+    critic, critic_params = _critics(agent_loss)
+    td = TensorDict(batch_size=state.shape[:-1], device=state.device)
+    if context is not None:
+        for key in {*agent_loss.actor_network.in_keys, *critic.in_keys} - {action_key}:
+            if key in context.keys(True):
+                td.set(key, context.get(key))
+    td.set(observation_key, state)
+    td.set(goal_key, goal)
+    exploration = ExplorationType.RANDOM if random_action else ExplorationType.DETERMINISTIC
+    with set_exploration_type(exploration), agent_loss.actor_network_params.detach().to_module(
+        agent_loss.actor_network
+    ):
+        td = agent_loss.actor_network(td)
+    values = []
+    for params in critic_params:
+        with params.to_module(critic):
+            td_q = critic(td.select(*critic.in_keys))
+        values.append(td_q.get(agent_loss.tensor_keys.state_action_value))
+    values = torch.stack(values)
+    return values.min(0).values if reduction == "min" else values.mean(0)
+
+
+def _critics(agent_loss: LossModule) -> tuple[TensorDictModuleBase, list[TensorDictBase]]:
+    """The agent's Q network and its detached parameter sets, one per critic.
+
+    SAC keeps a stacked ensemble (``qvalue_network`` / ``qvalue_network_params``), DDPG a
+    single critic (``value_network`` / ``value_network_params``).
+    """
+    if hasattr(agent_loss, "qvalue_network_params"):
+        return agent_loss.qvalue_network, list(agent_loss.qvalue_network_params.detach().unbind(0))
+    if hasattr(agent_loss, "value_network_params"):
+        return agent_loss.value_network, [agent_loss.value_network_params.detach()]
+    raise TypeError(
+        f"needs an actor-critic loss with a Q network (SACLoss or DDPGLoss), got {type(agent_loss).__name__}."
+    )

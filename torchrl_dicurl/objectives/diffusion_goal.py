@@ -9,15 +9,14 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torch import Tensor
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives.common import LossModule
 
 from torchrl_dicurl.modules.diffusion import GoalDiffusion
 from torchrl_dicurl.objectives.aim import AIMLoss
-from torchrl_dicurl.objectives.common import get_required
+from torchrl_dicurl.objectives.common import agent_q_value, get_required
 
 if TYPE_CHECKING:
-    from torchrl.objectives import SACLoss
+    from torchrl.objectives import DDPGLoss, SACLoss
 
 logger = logging.getLogger(__name__)
 
@@ -61,8 +60,9 @@ class DiffusionGoalLoss(LossModule):
     Args:
         diffusion (GoalDiffusion): the curriculum-goal diffusion model (shared with the
             goal proposer).
-        sac_loss (SACLoss): the agent's loss; its ``actor_network`` reads
-            ``[observation, desired_goal]`` and its ``qvalue_network``
+        sac_loss (SACLoss or DDPGLoss): the agent's loss; its ``actor_network`` reads
+            ``[observation, desired_goal]`` and its Q network (SAC's ``qvalue_network``
+            ensemble or DDPG's single ``value_network``, as on Fetch)
             ``[observation, desired_goal, action]``.
         aim_loss (AIMLoss): the AIM loss holding the potential and the reward statistics.
 
@@ -135,7 +135,7 @@ class DiffusionGoalLoss(LossModule):
     def __init__(
         self,
         diffusion: GoalDiffusion,
-        sac_loss: SACLoss,
+        sac_loss: SACLoss | DDPGLoss,
         aim_loss: AIMLoss,
         *,
         xi_d: float = 1.0,
@@ -185,36 +185,21 @@ class DiffusionGoalLoss(LossModule):
 
     # ------------------------------------------------------------------ terms
     def q_value(self, tensordict: TensorDictBase, state: Tensor, goal: Tensor) -> Tensor:
-        """``Q_phi(s, g, pi(s, g))`` with detached SAC parameters, shape ``(*B, 1)``.
+        """``Q_phi(s, g, pi(s, g))`` with detached agent parameters, shape ``(*B, 1)``.
 
         Differentiable in ``goal`` (and ``state``); no SAC parameter receives a gradient.
         Any further input the SAC networks read is taken from ``tensordict``.
         """
-        sac = self.sac_loss
-        action_key = sac.tensor_keys.action
-        extra = {*sac.actor_network.in_keys, *sac.qvalue_network.in_keys} - {action_key}
-        td = TensorDict(batch_size=state.shape[:-1], device=state.device)
-        for key in extra:
-            if key in tensordict.keys(True):
-                td.set(key, tensordict.get(key))
-        td.set(self.tensor_keys.observation, state)
-        td.set(self.tensor_keys.desired_goal, goal)
-        exploration = (
-            ExplorationType.DETERMINISTIC
-            if self.action_mode == "deterministic"
-            else ExplorationType.RANDOM
+        return agent_q_value(
+            self.sac_loss,
+            state,
+            goal,
+            context=tensordict,
+            observation_key=self.tensor_keys.observation,
+            goal_key=self.tensor_keys.desired_goal,
+            random_action=self.action_mode == "random",
+            reduction=self.q_reduction,
         )
-        with set_exploration_type(exploration), sac.actor_network_params.detach().to_module(
-            sac.actor_network
-        ):
-            td = sac.actor_network(td)
-        values = []
-        for params in sac.qvalue_network_params.detach().unbind(0):
-            with params.to_module(sac.qvalue_network):
-                td_q = sac.qvalue_network(td.select(*sac.qvalue_network.in_keys))
-            values.append(td_q.get(sac.tensor_keys.state_action_value))
-        values = torch.stack(values)
-        return values.min(0).values if self.q_reduction == "min" else values.mean(0)
 
     def _aim_reward(self, tensordict: TensorDictBase, state: Tensor, goal: Tensor) -> Tensor | None:
         if self.xi_r == 0 and tensordict.get(self.tensor_keys.task_goal, None) is None:

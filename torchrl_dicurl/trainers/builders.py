@@ -1,4 +1,4 @@
-"""Small builders for the TorchRL parts of a DiCuRL run: one function per part.
+"""Small builders for the TorchRL parts of a run (SAC for the mazes, DDPG for Fetch).
 
 They follow the layout of TorchRL's own SAC example (``make_*`` helpers that each build one
 thing) so the training script reads as a list of parts.
@@ -11,12 +11,21 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
-from torchrl.data import HERReplayBuffer, LazyTensorStorage
+from torchrl.data import HERReplayBuffer, LazyTensorStorage, TensorSpec
 from torchrl.envs import EnvBase
-from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
-from torchrl.objectives import SACLoss, SoftUpdate
+from torchrl.modules import (
+    MLP,
+    AdditiveGaussianModule,
+    EGreedyModule,
+    ProbabilisticActor,
+    TanhModule,
+    TanhNormal,
+    ValueOperator,
+)
+from torchrl.objectives import DDPGLoss, SACLoss, SoftUpdate
 from torchrl.record.loggers import Logger, generate_exp_name, get_logger
 
+from torchrl_dicurl.modules.normalization import NormalizedInputs, RunningNormalizer
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 
 OBSERVATION_KEY = "observation"
@@ -173,6 +182,129 @@ def make_sac_loss(
     )
     loss.make_value_estimator(gamma=gamma)
     return loss, SoftUpdate(loss, tau=tau)
+
+
+def make_ddpg_networks(
+    env: EnvBase,
+    *,
+    hidden_dim: int = 256,
+    num_layers: int = 3,
+    observation_normalizer: RunningNormalizer | None = None,
+    goal_normalizer: RunningNormalizer | None = None,
+    device: torch.device | str = "cpu",
+) -> tuple[TensorDictSequential, ValueOperator]:
+    """Goal-conditioned DDPG actor (deterministic, tanh-bounded) and Q network.
+
+    Both read ``observation`` and ``desired_goal`` (the Q network also ``action``) in raw
+    coordinates and normalise them inside the network with the given running normalisers
+    (:class:`~torchrl_dicurl.modules.NormalizedInputs`), so the replay buffer, HER and the
+    curriculum keep world coordinates. The HER paper's Fetch setting: 3 x 256 ReLU.
+
+    Args:
+        env: the (transformed) training env, read for its action spec.
+        hidden_dim: width of each hidden layer (HER/HGG: 256).
+        num_layers: number of hidden layers (HER/HGG: 3).
+        observation_normalizer: running statistics of the observation (shared by both
+            networks); ``None`` feeds it raw.
+        goal_normalizer: the same for the goal.
+        device: where the networks live.
+
+    Returns:
+        ``(actor, qvalue)``; the actor writes ``action`` (no exploration noise, see
+        :func:`make_ddpg_exploration`).
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> env = make_env("FetchPush")
+        >>> norms = RunningNormalizer(25), RunningNormalizer(3)
+        >>> actor, qvalue = make_ddpg_networks(env, hidden_dim=32, observation_normalizer=norms[0],
+        ...                                    goal_normalizer=norms[1])
+        >>> td = qvalue(actor(env.reset()))
+        >>> td["action"].shape, td["state_action_value"].shape
+        (torch.Size([4]), torch.Size([1]))
+    """
+    action_spec = env.full_action_spec[env.action_key]
+    normalizers = [observation_normalizer, goal_normalizer]
+
+    def mlp(out_features: int) -> nn.Module:
+        net = MLP(out_features=out_features, num_cells=[hidden_dim] * num_layers,
+                  activation_class=nn.ReLU, device=device)
+        return NormalizedInputs(net, normalizers) if any(n is not None for n in normalizers) else net
+
+    actor = TensorDictSequential(
+        TensorDictModule(mlp(action_spec.shape[-1]), in_keys=[OBSERVATION_KEY, GOAL_KEY], out_keys=["param"]),
+        TanhModule(in_keys=["param"], out_keys=["action"], spec=action_spec),
+    )
+    qvalue = ValueOperator(mlp(1), in_keys=[OBSERVATION_KEY, GOAL_KEY, "action"])
+    with torch.no_grad():  # lazy layers get their shapes from one forward pass
+        qvalue(actor(env.reset().to(device)))
+    return actor, qvalue
+
+
+def make_ddpg_exploration(
+    actor: TensorDictSequential,
+    action_spec: TensorSpec,
+    *,
+    noise_std: float = 0.2,
+    random_eps: float = 0.3,
+) -> TensorDictSequential:
+    """The HER paper's exploration: Gaussian noise on the action, and a uniformly random
+    action with probability ``random_eps`` (TorchRL's ``AdditiveGaussianModule`` and
+    ``EGreedyModule``, both at constant strength). Deterministic exploration (evaluation)
+    turns both off.
+
+    Args:
+        actor: the deterministic actor.
+        action_spec: the env's action spec (bounds of the noisy and the random actions).
+        noise_std: std of the Gaussian noise (HER/HGG: 0.2 of the action range 1).
+        random_eps: probability of a random action (HER/HGG: 0.3).
+
+    Returns:
+        The exploration policy, for the collector.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> env = make_env("FetchPush")
+        >>> actor, _ = make_ddpg_networks(env, hidden_dim=32)
+        >>> policy = make_ddpg_exploration(actor, env.action_spec)
+        >>> bool(policy(env.reset())["action"].abs().max() <= 1.0)
+        True
+    """
+    return TensorDictSequential(
+        actor,
+        AdditiveGaussianModule(action_spec, sigma_init=noise_std, sigma_end=noise_std, safe=True),
+        EGreedyModule(action_spec, eps_init=random_eps, eps_end=random_eps),
+    )
+
+
+def make_ddpg_loss(
+    actor: TensorDictSequential,
+    qvalue: ValueOperator,
+    *,
+    gamma: float = 0.98,
+    polyak: float = 0.95,
+) -> tuple[DDPGLoss, SoftUpdate]:
+    """TorchRL's DDPG loss with target actor and critic, soft-updated with ``polyak``.
+
+    Args:
+        actor: the deterministic actor of :func:`make_ddpg_networks`.
+        qvalue: the Q network of :func:`make_ddpg_networks`.
+        gamma: discount factor (HER/HGG: 0.98).
+        polyak: target <- polyak target + (1 - polyak) online (HER/HGG: 0.95).
+
+    Returns:
+        ``(loss, target_updater)``.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> actor, qvalue = make_ddpg_networks(make_env("FetchPush"), hidden_dim=32)
+        >>> loss, updater = make_ddpg_loss(actor, qvalue)
+        >>> loss.delay_actor, loss.delay_value
+        (True, True)
+    """
+    loss = DDPGLoss(actor, qvalue, delay_actor=True, delay_value=True, loss_function="l2")
+    loss.make_value_estimator(gamma=gamma)
+    return loss, SoftUpdate(loss, eps=polyak)
 
 
 def make_her_replay_buffer(
