@@ -26,7 +26,13 @@ from collections.abc import Sequence
 import torch
 from torch import nn, Tensor
 
-from torchrl_dicurl.curriculum.selection import CostFn, SelectionResult, select_curriculum_goals
+from torchrl_dicurl.curriculum.selection import (
+    CostFn,
+    SelectionResult,
+    hgg_cost,
+    min_cost_matching,
+    select_curriculum_goals,
+)
 from torchrl_dicurl.modules.diffusion import goal_bounds
 
 logger = logging.getLogger(__name__)
@@ -89,17 +95,16 @@ class _PoolGoalProposer(GoalProposer):
     """Shared machinery: a pool of goals, picked uniformly with Gaussian noise and clipped.
 
     Args:
-        diffusion: the :class:`~torchrl_dicurl.modules.GoalDiffusion` shared with the
-            training side.
-        goal_low, goal_high: bounds of the goal space (floats or ``(d,)``); default to the
-            diffusion model's bounds; with neither, goals are not clipped.
+        goal_dim: goal dimension.
+        goal_low, goal_high: bounds of the goal space (floats or ``(d,)``); with neither,
+            goals are not clipped.
         noise_std: std of the Gaussian noise added to each picked goal.
         capacity: most goals the pool holds; fixed so ``refresh`` can write in place.
     """
 
     def __init__(
         self,
-        diffusion: nn.Module,
+        goal_dim: int,
         *,
         goal_low: Bound = None,
         goal_high: Bound = None,
@@ -111,21 +116,14 @@ class _PoolGoalProposer(GoalProposer):
             raise ValueError(f"noise_std must be >= 0, got {noise_std}.")
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}.")
-        self.diffusion = diffusion
-        self.goal_dim = int(diffusion.goal_dim)
+        self.goal_dim = int(goal_dim)
         self.noise_std = float(noise_std)
         self.capacity = int(capacity)
-        self._register_bounds(goal_low, goal_high)
-        self.register_buffer("_pool", torch.zeros(self.capacity, self.goal_dim))
-        self.register_buffer("pool_size", torch.zeros((), dtype=torch.long))
-
-    def _register_bounds(self, goal_low: Bound, goal_high: Bound) -> None:
-        if goal_low is None and goal_high is None:  # default: the diffusion model's clamp
-            goal_low = getattr(self.diffusion, "goal_low", None)
-            goal_high = getattr(self.diffusion, "goal_high", None)
         low, high = goal_bounds(goal_low, goal_high, self.goal_dim)
         self.register_buffer("goal_low", low)
         self.register_buffer("goal_high", high)
+        self.register_buffer("_pool", torch.zeros(self.capacity, self.goal_dim))
+        self.register_buffer("pool_size", torch.zeros((), dtype=torch.long))
 
     @property
     def pool(self) -> Tensor:
@@ -187,7 +185,36 @@ class _PoolGoalProposer(GoalProposer):
         return f"goal_dim={self.goal_dim}, noise_std={self.noise_std}, capacity={self.capacity}"
 
 
-class DiffusionGoalProposer(_PoolGoalProposer):
+class _DiffusionPoolProposer(_PoolGoalProposer):
+    """A pool filled from a goal diffusion model; bounds default to the model's clamp.
+
+    Args:
+        diffusion: the :class:`~torchrl_dicurl.modules.GoalDiffusion` shared with the
+            training side.
+        goal_low, goal_high, noise_std, capacity: as for the pool (bounds default to the
+            diffusion model's).
+    """
+
+    def __init__(
+        self,
+        diffusion: nn.Module,
+        *,
+        goal_low: Bound = None,
+        goal_high: Bound = None,
+        noise_std: float = 0.5,
+        capacity: int = 1024,
+    ) -> None:
+        if goal_low is None and goal_high is None:  # default: the diffusion model's clamp
+            goal_low = getattr(diffusion, "goal_low", None)
+            goal_high = getattr(diffusion, "goal_high", None)
+        super().__init__(
+            int(diffusion.goal_dim), goal_low=goal_low, goal_high=goal_high,
+            noise_std=noise_std, capacity=capacity,
+        )
+        self.diffusion = diffusion
+
+
+class DiffusionGoalProposer(_DiffusionPoolProposer):
     """DiCuRL's proposer: diffusion-generated goals selected by min-cost max-flow (Eq. 7, 12).
 
     :meth:`refresh` (training side, Algorithm 2 lines 10-12) runs the reverse diffusion
@@ -275,7 +302,7 @@ class DiffusionGoalProposer(_PoolGoalProposer):
         return selection
 
 
-class FinalStateGoalProposer(_PoolGoalProposer):
+class FinalStateGoalProposer(_DiffusionPoolProposer):
     """The ``s_T`` strategy of Supp. B (Algorithms 3-4): one goal per episode's final state.
 
     :meth:`refresh` runs the diffusion model on the final states ``s_T`` of recent episodes
@@ -316,6 +343,98 @@ class FinalStateGoalProposer(_PoolGoalProposer):
         goals = self.diffusion.sample(final_states, keep_graph=False)
         self.set_pool(goals)
         return self.pool
+
+
+class HGGGoalProposer(_PoolGoalProposer):
+    """HGG's hindsight goal generation (Ren et al., 2019) behind the proposer interface.
+
+    :meth:`refresh` (training side) matches ``M`` stored trajectories of achieved goals to
+    ``K`` tasks (desired goal ``g*`` and initial achieved goal ``a0*``) with the
+    value-aware cost :func:`~torchrl_dicurl.curriculum.hgg_cost`
+    ``min_t ||a_t - g*|| - V (1 - gamma) D / L + c ||a_0 - a0*||`` solved by the same
+    :func:`~torchrl_dicurl.curriculum.min_cost_matching` as Eq. 12; each matched pair gives
+    the achieved goal ``a_t`` at the minimising step. :meth:`propose` (collection side)
+    picks among those goals as the diffusion proposers do (uniform pick, optional
+    ``N(0, noise_std)`` noise, clipped), and returns the task goal before the first refresh.
+    The values ``V`` come from the agent's critic; the trainer's HGG hook computes them.
+
+    Args:
+        goal_dim: goal dimension (3 on Fetch).
+
+    Keyword Args:
+        goal_low, goal_high: goal-space bounds; goals are clipped to them.
+        c: weight of the initial-state distance (HGG: 3).
+        L: Lipschitz constant of the value term (HGG: 5).
+        gamma: the agent's discount (0.98 on Fetch).
+        max_distance: ``D``, the largest initial distance between achieved and desired goals.
+        noise_std: std of the noise added to picked goals. Defaults to 0 (HGG's goals are
+            used as selected).
+        solver: see :func:`~torchrl_dicurl.curriculum.min_cost_matching`.
+        capacity: most goals the pool holds (at least ``K``, HGG: 50).
+
+    Examples:
+        >>> import torch
+        >>> proposer = HGGGoalProposer(2, max_distance=10.0)
+        >>> achieved = torch.tensor([[[0.0, 0.0], [1.0, 0.0]], [[0.0, 0.0], [0.0, 3.0]]])
+        >>> desired = torch.tensor([[2.0, 0.0], [0.0, 4.0]])
+        >>> selection = proposer.refresh(achieved, torch.zeros(2, 2), desired, torch.zeros(2, 2))
+        >>> selection.goals  # each trajectory's step nearest its matched task
+        tensor([[1., 0.],
+                [0., 3.]])
+        >>> proposer.propose(torch.zeros(3, 2)).shape
+        torch.Size([3, 2])
+    """
+
+    def __init__(
+        self,
+        goal_dim: int,
+        *,
+        goal_low: Bound = None,
+        goal_high: Bound = None,
+        c: float = 3.0,
+        L: float = 5.0,
+        gamma: float = 0.98,
+        max_distance: float = 1.0,
+        noise_std: float = 0.0,
+        solver: str = "auto",
+        capacity: int = 1024,
+    ) -> None:
+        super().__init__(goal_dim, goal_low=goal_low, goal_high=goal_high, noise_std=noise_std, capacity=capacity)
+        if L <= 0 or max_distance <= 0 or c < 0:
+            raise ValueError(f"need L > 0, max_distance > 0 and c >= 0, got L={L}, max_distance={max_distance}, c={c}.")
+        self.c, self.L, self.gamma, self.max_distance = float(c), float(L), float(gamma), float(max_distance)
+        self.solver = solver
+
+    def refresh(
+        self, achieved_goals: Tensor, values: Tensor, desired_goals: Tensor, initial_goals: Tensor
+    ) -> SelectionResult:
+        """Matches trajectories to tasks and refills the pool with the chosen achieved goals.
+
+        Args:
+            achieved_goals: ``(M, T, d)`` achieved goals of ``M`` stored trajectories.
+            values: ``(M, T)`` value of reaching ``achieved_goals[i, t]`` from trajectory
+                ``i``'s initial state.
+            desired_goals: ``(K, d)`` desired goals of ``K`` sampled tasks.
+            initial_goals: ``(K, d)`` the same tasks' initial achieved goals.
+
+        Returns:
+            the :class:`~torchrl_dicurl.curriculum.SelectionResult`; its ``goals`` are the
+            new pool.
+        """
+        achieved_goals = self._clip(achieved_goals)
+        desired_goals, initial_goals, values = (x.to(achieved_goals) for x in (desired_goals, initial_goals, values))
+        cost = hgg_cost(
+            achieved_goals, values, desired_goals, initial_goals,
+            c=self.c, L=self.L, gamma=self.gamma, max_distance=self.max_distance,
+        )
+        match = min_cost_matching(cost.cost, solver=self.solver)
+        rows, cols = match.rows.to(achieved_goals.device), match.cols.to(achieved_goals.device)
+        goals = achieved_goals[rows, cost.best_step[rows, cols]]
+        self.set_pool(goals)
+        return SelectionResult(goals, rows, cols, match.total_cost)
+
+    def extra_repr(self) -> str:
+        return f"{super().extra_repr()}, c={self.c}, L={self.L}, max_distance={self.max_distance:.3f}"
 
 
 def _check_task_goal(task_goal: Tensor, goal_dim: int | None) -> None:

@@ -17,8 +17,10 @@ Two edge costs are provided:
   the ``K`` candidate sets that spread the most.
 * ``"distance"`` (HGG's option without its value term): ``w_ij = min_t ||g_it - g_j||``.
 
-A callable ``cost(candidate_goals, desired_goals) -> (M, K)`` may be given instead, for
-example HGG's value-aware cost.
+A callable ``cost(candidate_goals, desired_goals) -> (M, K)`` may be given instead.
+HGG's value-aware cost, which also needs values and initial goals, is :func:`hgg_cost`;
+:class:`~torchrl_dicurl.curriculum.HGGGoalProposer` matches with it through
+:func:`min_cost_matching`.
 
 Reading of Eq. 12 used here: the curriculum goal for a matched pair ``(i, j)`` is the goal
 of candidate set ``i`` nearest to desired goal ``j``. Eq. 12 selects trajectories, but the
@@ -235,6 +237,76 @@ def _goal_distances(candidate_goals: Tensor, desired_goals: Tensor) -> Tensor:
     """``(M, T, K)`` Euclidean distances between every generated goal and desired goal."""
     m = candidate_goals.shape[0]
     return torch.cdist(candidate_goals, desired_goals.unsqueeze(0).expand(m, -1, -1))
+
+
+class HGGCost(NamedTuple):
+    """HGG's matching costs and, per edge, the time step whose achieved goal it uses.
+
+    Attributes:
+        cost: ``(M, K)`` edge costs.
+        best_step: ``(M, K)`` the ``t`` minimising the per-step cost of each edge.
+    """
+
+    cost: Tensor
+    best_step: Tensor
+
+
+def hgg_cost(
+    achieved_goals: Tensor,
+    values: Tensor,
+    desired_goals: Tensor,
+    initial_goals: Tensor,
+    *,
+    c: float = 3.0,
+    L: float = 5.0,
+    gamma: float = 0.98,
+    max_distance: float = 1.0,
+) -> HGGCost:
+    """HGG's value-aware matching cost (Ren et al., 2019), per trajectory and desired goal.
+
+    ``w_ij = min_t [ ||a_it - g*_j|| - V_it (1 - gamma) D / L ] + c ||a_i0 - a0*_j||``
+
+    where ``a_it`` is trajectory ``i``'s achieved goal at step ``t``, ``V_it`` the agent's
+    value of reaching ``a_it`` from that trajectory's initial state, ``g*_j`` a desired goal
+    and ``a0*_j`` the initial achieved goal of the same task; ``D`` is the largest initial
+    distance between achieved and desired goals.
+
+    Args:
+        achieved_goals: ``(M, T, d)``.
+        values: ``(M, T)``.
+        desired_goals: ``(K, d)``.
+        initial_goals: ``(K, d)``.
+        c: weight of the initial-state distance (HGG: 3).
+        L: Lipschitz constant of the value term (HGG: 5).
+        gamma: the agent's discount.
+        max_distance: ``D``.
+
+    Returns:
+        An :class:`HGGCost`.
+
+    Examples:
+        >>> import torch
+        >>> achieved = torch.tensor([[[0.0, 0.0], [1.0, 0.0]]])  # one trajectory, 2 steps
+        >>> res = hgg_cost(achieved, torch.zeros(1, 2), torch.tensor([[2.0, 0.0]]),
+        ...                torch.tensor([[0.0, 1.0]]))
+        >>> res.cost, res.best_step  # 1 (step 1 is 1 from the goal) + 3 * 1 (start offset)
+        (tensor([[4.]]), tensor([[1]]))
+    """
+    if values.shape != achieved_goals.shape[:2]:
+        raise ValueError(
+            f"values must be (M, T) = {tuple(achieved_goals.shape[:2])}, got {tuple(values.shape)}."
+        )
+    if initial_goals.shape != desired_goals.shape:
+        raise ValueError(
+            f"initial_goals {tuple(initial_goals.shape)} must match desired_goals {tuple(desired_goals.shape)}."
+        )
+    _check_goal_sets(achieved_goals, desired_goals)
+    per_step = _goal_distances(achieved_goals, desired_goals) - (
+        values.unsqueeze(-1) * (1.0 - gamma) * max_distance / L
+    )
+    best, best_step = per_step.min(dim=1)
+    start = torch.cdist(achieved_goals[:, 0], initial_goals)
+    return HGGCost(best + c * start, best_step)
 
 
 _COSTS: dict[str, CostFn] = {"spread": spread_cost, "distance": distance_cost}

@@ -74,7 +74,7 @@ def agent_q_value(
         >>> agent_q_value(loss, torch.zeros(7, 25), torch.zeros(7, 3)).shape
         torch.Size([7, 1])
     """
-    action_key = agent_loss.tensor_keys.action
+    action_key = getattr(agent_loss.tensor_keys, "action", "action")  # DDPG has no action key
     critic, critic_params = _critics(agent_loss)
     td = TensorDict(batch_size=state.shape[:-1], device=state.device)
     if context is not None:
