@@ -1,6 +1,8 @@
 """TorchRL factory for the point mazes and the Fetch variants."""
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from torchrl.data import Unbounded
 from torchrl.envs import Compose, DoubleToFloat, StepCounter, TransformedEnv, default_info_dict_reader
@@ -9,7 +11,7 @@ from torchrl.envs.libs.gym import GymEnv
 from torchrl_dicurl.envs.layouts import get_maze
 from torchrl_dicurl.envs.registration import FETCH_TASKS, register_envs
 
-__all__ = ["make_env"]
+__all__ = ["gym_unwrapped", "make_env"]
 
 
 def make_env(
@@ -84,3 +86,13 @@ def _fetch_id(name: str) -> str | None:
         if name in (short, env_id):
             return env_id
     return None
+
+
+def gym_unwrapped(env: TransformedEnv) -> Any:
+    """The gymnasium env behind a :func:`make_env` env (goal bounds, goal samplers).
+
+    Examples:
+        >>> gym_unwrapped(make_env("PointUMaze")).goal_high
+        array([10., 10.])
+    """
+    return env.base_env._env.unwrapped

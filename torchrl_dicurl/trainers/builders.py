@@ -6,12 +6,16 @@ thing) so the training script reads as a list of parts.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
-from torchrl.data import HERReplayBuffer, LazyTensorStorage, TensorSpec
+from torchrl.checkpoint import Checkpoint, CheckpointRotation
+from torchrl.collectors import Collector
+from torchrl.data import HERReplayBuffer, LazyTensorStorage, ReplayBuffer, TensorSpec
 from torchrl.envs import EnvBase
 from torchrl.modules import (
     MLP,
@@ -22,10 +26,12 @@ from torchrl.modules import (
     TanhNormal,
     ValueOperator,
 )
-from torchrl.objectives import DDPGLoss, SACLoss, SoftUpdate
+from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate
 from torchrl.record.loggers import Logger, generate_exp_name, get_logger
+from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 
 from torchrl_dicurl.modules.normalization import NormalizedInputs, RunningNormalizer
+from torchrl_dicurl.trainers.hooks import DetachedOptimizationStepper
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 
 OBSERVATION_KEY = "observation"
@@ -364,3 +370,62 @@ def make_logger(kind: str, output_dir: str, exp_name: str | None = None) -> Logg
     """
     exp_name = exp_name or generate_exp_name("DiCuRL", "run")
     return get_logger(kind, logger_name=output_dir, experiment_name=exp_name)
+
+
+def make_trainer(
+    cfg: Any,
+    collector: Collector,
+    loss: LossModule,
+    target_updater: SoftUpdate,
+    replay_buffer: ReplayBuffer,
+    output_dir: Path,
+    checkpoint: Checkpoint,
+) -> Trainer:
+    """TorchRL's ``Trainer`` for an off-policy agent with a replay buffer and target nets.
+
+    One optimiser (Adam, ``cfg.lr``) over ``loss``; ``optim_steps_per_batch =
+    frames_per_batch * updates_per_step``; each optimisation batch is sampled from
+    ``replay_buffer`` (``cfg.batch_size``), every collected batch is stored in it, and the
+    target networks are updated after each step. Checkpoints go to
+    ``output_dir/checkpoints`` every ``cfg.checkpoint_every_steps`` env steps, logs to
+    ``output_dir/logs``.
+
+    Args:
+        cfg: a run config with ``total_steps``, ``frames_per_batch``, ``updates_per_step``,
+            ``lr``, ``batch_size``, ``logger``, ``progress_bar``, ``checkpoint_every_steps``.
+        collector: the collector (``total_frames=-1``: the Trainer stops at
+            ``cfg.total_steps``, also after a resume).
+        loss: the agent's loss.
+        target_updater: its target-network updater.
+        replay_buffer: the agent's replay buffer.
+        output_dir: the run's output directory.
+        checkpoint: what the checkpoint holds beyond the trainer's own modules.
+
+    Returns:
+        The trainer; hooks are registered on it afterwards.
+
+    Examples:
+        >>> trainer = make_trainer(cfg, collector, loss, updater, rb, out, Checkpoint())  # doctest: +SKIP
+    """
+    trainer = Trainer(
+        collector=collector,
+        total_frames=cfg.total_steps,
+        frame_skip=1,
+        optim_steps_per_batch=max(1, round(cfg.frames_per_batch * cfg.updates_per_step)),
+        loss_module=loss,
+        optimizer=torch.optim.Adam(loss.parameters(), lr=cfg.lr),
+        optimization_stepper=DetachedOptimizationStepper(),
+        logger=make_logger(cfg.logger, str(output_dir), exp_name="logs"),
+        progress_bar=cfg.progress_bar,
+        log_interval=0,
+        save_trainer_interval=cfg.checkpoint_every_steps,
+        checkpoint=checkpoint,
+        checkpoint_rotation=CheckpointRotation(Path(output_dir) / "checkpoints", keep_last=1),
+    )
+    # ReplayBufferTrainer.register would also add a priority update this uniform buffer lacks
+    replay_hook = ReplayBufferTrainer(replay_buffer, batch_size=cfg.batch_size)
+    trainer.register_op("batch_process", replay_hook.extend)
+    trainer.register_op("process_optim_batch", replay_hook.sample)
+    trainer.register_module("replay_buffer", replay_hook)
+    trainer.register_op("post_optim", TargetNetUpdaterHook(target_updater))
+    return trainer

@@ -107,3 +107,96 @@ class DiCuRLConfig:
         if self.aim_lambda is not None:
             return self.aim_lambda
         return 50.0 if "Spiral" in self.env else 25.0
+
+
+FETCH_LEARNERS = ("ddpg_her", "hgg", "dicurl")
+"""Fetch learners (paper Supp. E, Fig. 16): DDPG + HER on the desired goal, HGG's curriculum,
+DiCuRL's diffusion curriculum; all train DDPG + HER on the sparse reward."""
+
+
+@dataclass
+class FetchConfig:
+    """All settings of one Fetch run (Supp. E). Defaults follow REFERENCE.md / HGG's code.
+
+    Each attribute is a Hydra override of the same name (``learner=hgg env=FetchPickAndPlace``).
+    """
+
+    # run
+    env: str = "FetchPush"
+    learner: str = "ddpg_her"
+    seed: int = 0
+    total_steps: int = 100_000
+    output_dir: str = "outputs/fetch"
+    device: str = "cpu"
+    num_threads: int | None = None
+    progress_bar: bool = True
+    logger: str = "csv"
+    checkpoint_every_steps: int = 10_000
+    resume: bool = True
+
+    # DDPG + HER (actor and critic 3 x 256 ReLU; 50-step episodes)
+    hidden_dim: int = 256
+    num_layers: int = 3
+    lr: float = 1e-3
+    gamma: float = 0.98
+    polyak: float = 0.95
+    batch_size: int = 256
+    frames_per_batch: int = 50  # one episode per collection
+    updates_per_step: float = 0.4  # HGG: 20 batches per 50-step episode
+    init_random_steps: int = 0
+    buffer_capacity: int = 1_000_000
+    her_ratio: float = 0.8
+    noise_std: float = 0.2  # Gaussian action noise (HER / HGG)
+    random_eps: float = 0.3  # probability of a uniformly random action (HER / HGG)
+    normalizer_clip: float = 5.0
+    distance_threshold: float = 0.05  # sparse reward -(d > 0.05)
+
+    # curriculum (shared by HGG and DiCuRL)
+    pool_trajectories: int = 1_000
+    n_desired_goals: int = 50
+    curriculum_every_episodes: int = 50
+    curriculum_goal_noise: float = 0.0
+
+    # HGG's matching cost
+    hgg_c: float = 3.0
+    hgg_L: float = 5.0
+
+    # DiCuRL: goal diffusion (Eq. 11 weights for Fetch) and the AIM potential
+    diffusion_steps: int = 10
+    denoiser_hidden_dim: int = 256
+    diffusion_lr: float = 3e-4
+    curriculum_iterations: int = 300
+    curriculum_batch_size: int = 700
+    xi_d: float = 5.0
+    xi_q: float = 1.0
+    xi_r: float = 1.0
+    aim_every_steps: int = 1_000
+    aim_iterations: int = 10
+    aim_batch_size: int = 512
+    aim_lr: float = 1e-4
+    aim_lambda: float = 25.0
+    aim_goal_noise: float = 0.01  # jitter of the desired goal in Eq. 4 (metres)
+    aim_smoothness_margin: float = 0.05  # at most one step's object displacement
+
+    # evaluation (success of the object at the goal at the last step, as HER / HGG)
+    eval_every_steps: int = 2_500
+    eval_episodes: int = 10
+    stop_at_success: float | None = None
+
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.learner not in FETCH_LEARNERS:
+            raise ValueError(f"learner must be one of {FETCH_LEARNERS}, got {self.learner!r}")
+        if self.env not in ("FetchPush", "FetchPickAndPlace"):
+            raise ValueError(f"env must be 'FetchPush' or 'FetchPickAndPlace', got {self.env!r}")
+        if self.logger not in ("csv", "tensorboard", "wandb"):
+            raise ValueError(f"logger must be 'csv', 'tensorboard' or 'wandb', got {self.logger!r}")
+        for name in ("total_steps", "batch_size", "frames_per_batch", "eval_episodes"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+
+    @property
+    def method(self) -> str:
+        """The learner, under the name the run summaries use."""
+        return self.learner

@@ -22,7 +22,7 @@ import torch
 from torchrl.checkpoint import Checkpoint, CheckpointRotation, GlobalRNGState
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, TransformedEnv
-from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
+from torchrl.trainers import Trainer
 
 from torchrl_dicurl.curriculum.proposers import (
     DiffusionGoalProposer,
@@ -30,19 +30,19 @@ from torchrl_dicurl.curriculum.proposers import (
     GoalProposer,
     PassThroughGoalProposer,
 )
-from torchrl_dicurl.envs import SUCCESS_DISTANCE, make_env
+from torchrl_dicurl.envs import SUCCESS_DISTANCE, gym_unwrapped, make_env
 from torchrl_dicurl.modules.aim import AIMPotential
 from torchrl_dicurl.modules.diffusion import GoalDenoiser, GoalDiffusion
 from torchrl_dicurl.objectives.aim import AIMLoss
 from torchrl_dicurl.objectives.diffusion_goal import DiffusionGoalLoss
 from torchrl_dicurl.trainers.builders import (
     make_her_replay_buffer,
-    make_logger,
     make_sac_loss,
     make_sac_networks,
+    make_trainer,
 )
 from torchrl_dicurl.trainers.config import DiCuRLConfig
-from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, DetachedOptimizationStepper, EvaluationHook
+from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHook
 from torchrl_dicurl.trainers.trajectories import TrajectoryPool
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 from torchrl_dicurl.transforms.curriculum import CurriculumGoalTransform, sparse_goal_reward
@@ -70,7 +70,7 @@ class DiCuRLRun:
 
 def _maze(env: EnvBase) -> Any:
     """The gymnasium maze behind a TorchRL env (for goal bounds and desired-goal samples)."""
-    return env.base_env._env.unwrapped
+    return gym_unwrapped(env)
 
 
 def _make_proposer(cfg: DiCuRLConfig, diffusion: GoalDiffusion, maze: Any) -> GoalProposer:
@@ -168,27 +168,10 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         auto_register_policy_transforms=False,  # the MLP policy needs no extra transform
     )
     checkpoint_dir = output_dir / "checkpoints"
-    trainer = Trainer(
-        collector=collector,
-        total_frames=cfg.total_steps,
-        frame_skip=1,
-        optim_steps_per_batch=max(1, round(cfg.frames_per_batch * cfg.updates_per_step)),
-        loss_module=sac_loss,
-        optimizer=torch.optim.Adam(sac_loss.parameters(), lr=cfg.lr),
-        optimization_stepper=DetachedOptimizationStepper(),
-        logger=make_logger(cfg.logger, str(output_dir), exp_name="logs"),
-        progress_bar=cfg.progress_bar,
-        log_interval=0,
-        save_trainer_interval=cfg.checkpoint_every_steps,
-        checkpoint=Checkpoint(rng=GlobalRNGState(), diffusion=diffusion, aim=aim_loss),
-        checkpoint_rotation=CheckpointRotation(checkpoint_dir, keep_last=1),
+    trainer = make_trainer(
+        cfg, collector, sac_loss, target_updater, replay_buffer, output_dir,
+        Checkpoint(rng=GlobalRNGState(), diffusion=diffusion, aim=aim_loss),
     )
-    # ReplayBufferTrainer.register would also add a priority update this uniform buffer lacks
-    replay_hook = ReplayBufferTrainer(replay_buffer, batch_size=cfg.batch_size)
-    trainer.register_op("batch_process", replay_hook.extend)
-    trainer.register_op("process_optim_batch", replay_hook.sample)
-    trainer.register_module("replay_buffer", replay_hook)
-    trainer.register_op("post_optim", TargetNetUpdaterHook(target_updater))
     if cfg.reward == "aim" or cfg.uses_curriculum:
         aim_optimizer = torch.optim.Adam(aim_loss.parameters(), lr=cfg.aim_lr)
         AIMHook(aim_loss, aim_optimizer, replay_buffer, every_steps=cfg.aim_every_steps,
@@ -230,7 +213,7 @@ def steps_to_success(history: list[dict[str, float]], threshold: float) -> int |
     return None
 
 
-def summarize(run: DiCuRLRun) -> dict[str, Any]:
+def summarize(run: Any) -> dict[str, Any]:
     """The run's ``summary.json`` content: steps to success 0.3 and 1.0, final success, time."""
     history = run.evaluation.history
     return {
@@ -286,7 +269,7 @@ def stop_on_signals(trainer: Trainer) -> Iterator[list[str]]:
             signal.signal(sig, old)
 
 
-def resume_if_possible(run: DiCuRLRun) -> bool:
+def resume_if_possible(run: Any) -> bool:
     """Loads the newest checkpoint of the run's output dir, if there is one."""
     if not run.cfg.resume:
         return False
@@ -316,7 +299,20 @@ def train(cfg: DiCuRLConfig) -> dict[str, Any]:
         >>> summary = train(DiCuRLConfig(total_steps=2000, output_dir="/tmp/run"))  # doctest: +SKIP
         >>> summary["final_success_rate"]  # doctest: +SKIP
     """
-    run = build_run(cfg)
+    return train_run(build_run(cfg))
+
+
+def train_run(run: Any) -> dict[str, Any]:
+    """Resumes (if possible), trains and summarises an assembled run (see :func:`train`).
+
+    ``run`` needs ``cfg`` (with ``total_steps``, ``output_dir``, ``resume``, ``env``,
+    ``method``, ``seed``), ``trainer``, ``evaluation`` and ``checkpoint_dir``, as
+    :class:`DiCuRLRun` and the Fetch trainer's run have.
+
+    Examples:
+        >>> summary = train_run(build_run(cfg))  # doctest: +SKIP
+    """
+    cfg = run.cfg
     resume_if_possible(run)
     # a finished run resumed again would otherwise collect one more batch
     if run.trainer.collected_frames < cfg.total_steps and not run.evaluation.reached_stop():

@@ -6,7 +6,9 @@ Each hook does one line of the algorithm and owns the optimiser it needs, so the
 - :class:`CurriculumHook`: Algorithm 1 + Eq. 12 (train the goal diffusion, refresh the
   proposer's pool of curriculum goals) every few finished episodes;
 - :class:`AIMHook`: Eq. 4, a few AIM-potential steps every K env steps;
-- :class:`EvaluationHook`: lines 15-21, test rollouts on the env's true desired goal.
+- :class:`EvaluationHook`: lines 15-21, test rollouts on the env's true desired goal;
+- :class:`HGGHook`: HGG's curriculum (the Fetch baseline) on :class:`CurriculumHook`;
+- :class:`NormalizerHook`: running observation/goal statistics for DDPG + HER.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ from torchrl.objectives import LossModule
 from torchrl.trainers import DefaultOptimizationStepper, Trainer, TrainerHookBase
 
 from torchrl_dicurl.curriculum.proposers import FinalStateGoalProposer, GoalProposer
+from torchrl_dicurl.objectives.common import agent_q_value
 from torchrl_dicurl.trainers.trajectories import TrajectoryPool
 
 logger = logging.getLogger(__name__)
@@ -105,8 +108,9 @@ class CurriculumHook(TrainerHookBase):
     the s_T proposer (Supp. B) conditions on their final states.
 
     Args:
-        loss: the diffusion goal loss (its model is shared with ``proposer``).
-        optimizer: optimiser over the diffusion model's parameters only.
+        loss: the diffusion goal loss (its model is shared with ``proposer``), or ``None``
+            for a proposer that learns nothing of its own (HGG, see :class:`HGGHook`).
+        optimizer: optimiser over the diffusion model's parameters only (or ``None``).
         proposer: the proposer used by the env's ``CurriculumGoalTransform``.
         replay_buffer: the SAC replay buffer (read only).
         pool: the trajectory pool fed by :meth:`extend` from collected batches.
@@ -125,8 +129,8 @@ class CurriculumHook(TrainerHookBase):
 
     def __init__(
         self,
-        loss: LossModule,
-        optimizer: torch.optim.Optimizer,
+        loss: LossModule | None,
+        optimizer: torch.optim.Optimizer | None,
         proposer: GoalProposer,
         replay_buffer: ReplayBuffer,
         pool: TrajectoryPool,
@@ -168,8 +172,8 @@ class CurriculumHook(TrainerHookBase):
     def update(self) -> dict[str, float]:
         """One curriculum update: ``iterations`` steps of Eq. 11, then a proposer refresh."""
         start = time.perf_counter()
-        losses = None
-        for _ in range(self.iterations):
+        losses = {}
+        for _ in range(self.iterations if self.loss is not None else 0):
             losses = optimizer_step(self.loss, self.optimizer, sample_stored(self.replay_buffer, self.batch_size))
         self._refresh_proposer()
         self.updates += 1
@@ -205,7 +209,7 @@ class CurriculumHook(TrainerHookBase):
 
     def state_dict(self) -> dict[str, Any]:
         return {
-            "optimizer": self.optimizer.state_dict(),
+            "optimizer": self.optimizer.state_dict() if self.optimizer is not None else {},
             "proposer": self.proposer.state_dict(),
             "pool": self.pool.state_dict(),
             "last": self._period.last,
@@ -213,7 +217,8 @@ class CurriculumHook(TrainerHookBase):
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        self.optimizer.load_state_dict(state_dict["optimizer"])
+        if self.optimizer is not None:
+            self.optimizer.load_state_dict(state_dict["optimizer"])
         self.proposer.load_state_dict(state_dict["proposer"])
         self.pool.load_state_dict(state_dict["pool"])
         self._period.last = int(state_dict["last"])
@@ -227,6 +232,145 @@ class CurriculumHook(TrainerHookBase):
         trainer.register_op("batch_process", self.extend)
         trainer.register_op("post_steps", self)
         trainer.register_op("post_steps_log", self.log)
+        trainer.register_module(name, self)
+
+
+class HGGHook(CurriculumHook):
+    """HGG's curriculum update (Ren et al., 2019) on the same hook machinery as DiCuRL's.
+
+    Every ``every_episodes`` finished episodes it values each pooled trajectory's achieved
+    goals from that trajectory's initial state with the agent's critic,
+    ``V_it = Q(s_i0, a_it, pi(s_i0, a_it))`` clipped to HGG's ``[-1 / (1 - gamma), 0]``,
+    samples ``n_desired_goals`` tasks (initial achieved goal, desired goal) and calls
+    :meth:`~torchrl_dicurl.curriculum.HGGGoalProposer.refresh`. Nothing is trained here.
+
+    Args:
+        proposer: the :class:`~torchrl_dicurl.curriculum.HGGGoalProposer` of the env's
+            ``CurriculumGoalTransform``.
+        agent_loss: the agent's ``DDPGLoss`` (or ``SACLoss``), read for its critic.
+        replay_buffer: the agent's replay buffer (only its size is read).
+        pool: a :class:`TrajectoryPool` of achieved goals (``state_key="achieved_goal"``).
+        observation_pool: a :class:`TrajectoryPool` of observations, fed the same batches.
+        desired_goal_sampler: ``n -> (n, goal_dim)`` desired goals.
+        initial_goal_sampler: ``n -> (n, goal_dim)`` initial achieved goals of the tasks.
+        every_episodes: update period in finished episodes (HGG: 50, one cycle).
+        n_desired_goals: tasks matched per update (HGG: 50).
+        goals_csv: as for :class:`CurriculumHook`.
+
+    Examples:
+        >>> HGGHook(proposer, ddpg_loss, rb, goal_pool, obs_pool, env.sample_desired_goals,
+        ...         env.sample_initial_achieved_goals).register(trainer)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        proposer: GoalProposer,
+        agent_loss: LossModule,
+        replay_buffer: ReplayBuffer,
+        pool: TrajectoryPool,
+        observation_pool: TrajectoryPool,
+        desired_goal_sampler: Callable[[int], torch.Tensor],
+        initial_goal_sampler: Callable[[int], torch.Tensor],
+        *,
+        every_episodes: int = 50,
+        n_desired_goals: int = 50,
+        goals_csv: str | Path | None = None,
+    ) -> None:
+        super().__init__(
+            None, None, proposer, replay_buffer, pool, desired_goal_sampler,
+            every_episodes=every_episodes, iterations=0, batch_size=1,
+            n_desired_goals=n_desired_goals, goals_csv=goals_csv,
+        )
+        self.agent_loss = agent_loss
+        self.observation_pool = observation_pool
+        self.initial_goal_sampler = initial_goal_sampler
+
+    def extend(self, batch: TensorDictBase) -> TensorDictBase:
+        """``batch_process`` op: pools the achieved goals and the observations."""
+        self.observation_pool.extend(batch)
+        return super().extend(batch)
+
+    @torch.no_grad()
+    def trajectory_values(self, achieved: torch.Tensor, observations: torch.Tensor) -> torch.Tensor:
+        """``(M, T)`` clipped values of reaching each achieved goal from the initial state."""
+        initial_state = observations[:, :1].expand(*achieved.shape[:2], -1)
+        values = agent_q_value(self.agent_loss, initial_state, achieved).squeeze(-1)
+        gamma = float(getattr(self.proposer, "gamma", 0.98))
+        return values.clamp(-1.0 / (1.0 - gamma), 0.0)
+
+    def _refresh_proposer(self) -> None:
+        achieved, observations = self.pool.padded_states(), self.observation_pool.padded_states()
+        n = self.n_desired_goals
+        desired = torch.as_tensor(self.desired_goal_sampler(n), dtype=torch.float32)
+        initial = torch.as_tensor(self.initial_goal_sampler(n), dtype=torch.float32)
+        values = self.trajectory_values(achieved, observations)
+        self.proposer.refresh(achieved, values, desired, initial)
+        self._value_mean = float(values.mean())
+
+    def update(self) -> dict[str, float]:
+        """One HGG update: value the pooled trajectories, match, refill the pool."""
+        super().update()
+        self.last_metrics["curriculum/hgg_value_mean"] = self._value_mean
+        return self.last_metrics
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "observation_pool": self.observation_pool.state_dict()}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        super().load_state_dict(state_dict)
+        self.observation_pool.load_state_dict(state_dict["observation_pool"])
+
+
+class NormalizerHook(TrainerHookBase):
+    """Updates the running observation and goal statistics from each collected batch.
+
+    The statistics are those of :class:`~torchrl_dicurl.modules.RunningNormalizer`,
+    shared by the DDPG networks (HER's normalisation, clip 5). The goal statistics see
+    both desired and achieved goals, since HER relabels goals with achieved ones. Updates
+    happen on the collection side (``batch_process``), before the batch is stored.
+
+    Args:
+        observation_normalizer: statistics of ``observation``.
+        goal_normalizer: statistics of the goals.
+        observation_key: Defaults to ``"observation"``.
+        goal_keys: Defaults to ``("desired_goal", "achieved_goal")``.
+
+    Examples:
+        >>> NormalizerHook(obs_norm, goal_norm).register(trainer)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        observation_normalizer: torch.nn.Module,
+        goal_normalizer: torch.nn.Module,
+        *,
+        observation_key: str = "observation",
+        goal_keys: tuple[str, ...] = ("desired_goal", "achieved_goal"),
+    ) -> None:
+        self.observation_normalizer = observation_normalizer
+        self.goal_normalizer = goal_normalizer
+        self.observation_key = observation_key
+        self.goal_keys = goal_keys
+
+    def __call__(self, batch: TensorDictBase) -> TensorDictBase:
+        """``batch_process`` op: adds the batch to the statistics and returns it unchanged."""
+        self.observation_normalizer.update(batch.get(self.observation_key))
+        for key in self.goal_keys:
+            self.goal_normalizer.update(batch.get(key))
+        return batch
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "observation": self.observation_normalizer.state_dict(),
+            "goal": self.goal_normalizer.state_dict(),
+        }
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.observation_normalizer.load_state_dict(state_dict["observation"])
+        self.goal_normalizer.load_state_dict(state_dict["goal"])
+
+    def register(self, trainer: Trainer, name: str = "normalizer") -> None:
+        trainer.register_op("batch_process", self)
         trainer.register_module(name, self)
 
 
@@ -304,7 +448,8 @@ class EvaluationHook(TrainerHookBase):
 
     The evaluation env has no curriculum transform (or one that is disabled), so the policy
     is conditioned on the task's own desired goal. An episode succeeds when the agent gets
-    within the success radius at any step (``is_success``).
+    within the success radius at any step (``is_success``), or at the last step with
+    ``success_at="final"``.
 
     Args:
         env: the evaluation env.
@@ -315,6 +460,8 @@ class EvaluationHook(TrainerHookBase):
         csv_path: if given, every evaluation appends a row to this CSV file.
         stop_at_success: if given, the first evaluation whose success rate reaches it asks the
             trainer to stop (benchmarks of "steps to success" need nothing after it).
+        success_at: ``"any"`` (the mazes: the goal reached at any step) or ``"final"``
+            (Fetch, as HER/HGG report it: the object at the goal at the last step).
 
     Examples:
         >>> EvaluationHook(eval_env, actor, max_steps=100).register(trainer)  # doctest: +SKIP
@@ -333,7 +480,11 @@ class EvaluationHook(TrainerHookBase):
         csv_path: str | Path | None = None,
         success_key: str = "is_success",
         stop_at_success: float | None = None,
+        success_at: str = "any",
     ) -> None:
+        if success_at not in ("any", "final"):
+            raise ValueError(f"success_at must be 'any' or 'final', got {success_at!r}")
+        self.success_at = success_at
         self.env = env
         self.stop_at_success = stop_at_success
         self.policy = policy
@@ -354,7 +505,8 @@ class EvaluationHook(TrainerHookBase):
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             for _ in range(self.episodes):
                 rollout = self.env.rollout(self.max_steps, self.policy, break_when_any_done=True)
-                successes.append(rollout["next", self.success_key].any().item())
+                success = rollout["next", self.success_key]
+                successes.append((success[-1] if self.success_at == "final" else success).any().item())
                 final = rollout[-1]["next"]
                 distances.append((final["achieved_goal"] - final["desired_goal"]).norm().item())
         return {
