@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torchrl.checkpoint import Checkpoint, GlobalRNGState
 from torchrl.collectors import Collector
+from torchrl.data import HERReplayBuffer
 from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.objectives import DDPGLoss
 from torchrl.trainers import Trainer
@@ -74,6 +75,7 @@ class FetchRun:
     curriculum: CurriculumGoalTransform
     proposer: GoalProposer
     agent_loss: DDPGLoss
+    replay_buffer: HERReplayBuffer
     normalizers: tuple[RunningNormalizer, RunningNormalizer]
     evaluation: EvaluationHook
     checkpoint_dir: Path
@@ -204,7 +206,7 @@ def build_fetch_run(cfg: FetchConfig) -> FetchRun:
         stop_at_success=cfg.stop_at_success, success_at="final",
     )
     evaluation.register(trainer)
-    return FetchRun(cfg, trainer, train_env, eval_env, curriculum, proposer, agent_loss, normalizers,
+    return FetchRun(cfg, trainer, train_env, eval_env, curriculum, proposer, agent_loss, replay_buffer, normalizers,
                     evaluation, output_dir / "checkpoints", diffusion, aim_loss)
 
 

@@ -1,0 +1,241 @@
+"""Fetch tasks (Supp. E): harder goal area, goal setter, DDPG + HER, HGG and DiCuRL smoke runs."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_dicurl.curriculum import HGGGoalProposer, PassThroughGoalProposer, hgg_cost
+from torchrl_dicurl.envs import gym_unwrapped, make_env
+from torchrl_dicurl.envs.fetch import GOAL_CENTRE, GOAL_HALF_WIDTH, LIFT_HEIGHT, OBJECT_X_RANGE, OBJECT_Y_OFFSET
+from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
+from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
+from torchrl_dicurl.trainers import FetchConfig, build_fetch_run, train_fetch
+from torchrl_dicurl.trainers.builders import make_ddpg_loss, make_ddpg_networks
+from torchrl_dicurl.trainers.dicurl import resume_if_possible
+from torchrl_dicurl.trainers.hooks import NormalizerHook
+from torchrl_dicurl.transforms import CurriculumGoalTransform
+
+TASKS = ["FetchPush", "FetchPickAndPlace"]
+IDS = {"FetchPush": "DiCuRLFetchPush-v0", "FetchPickAndPlace": "DiCuRLFetchPickAndPlace-v0"}
+
+TINY = dict(
+    hidden_dim=32, num_layers=2, batch_size=32, frames_per_batch=50, updates_per_step=0.2,
+    pool_trajectories=20, n_desired_goals=5, curriculum_every_episodes=2, denoiser_hidden_dim=32,
+    curriculum_iterations=2, curriculum_batch_size=64, aim_every_steps=100, aim_batch_size=32,
+    eval_every_steps=100, eval_episodes=2, checkpoint_every_steps=100, buffer_capacity=5_000,
+    progress_bar=False,
+)
+
+
+def tiny_cfg(tmp_path: Path, **overrides) -> FetchConfig:
+    return FetchConfig(**{**TINY, "output_dir": str(tmp_path / "run"), "total_steps": 300, **overrides})
+
+
+def _scalars(output_dir: str, name: str) -> list[float]:
+    with Path(output_dir, "logs", "scalars", f"{name}.csv").open() as f:
+        return [float(row[-1]) for row in csv.reader(f)]
+
+
+# --------------------------------------------------------------------------- environments
+@pytest.mark.parametrize("task", TASKS)
+def test_goal_area_sampling_stays_inside_the_stated_regions(task):
+    env = gym.make(IDS[task])
+    inner = env.unwrapped
+    gripper, table_z = inner.initial_gripper_xpos, inner.height_offset
+    starts, goals = [], []
+    for seed in range(40):
+        obs, _ = env.reset(seed=seed)
+        starts.append(obs["achieved_goal"])
+        goals.append(obs["desired_goal"])
+    starts, goals = np.array(starts), np.array(goals)
+    # object: the near edge, a segment at y = gripper_y - 0.15, x within +-0.15
+    np.testing.assert_allclose(starts[:, 1], gripper[1] + OBJECT_Y_OFFSET, atol=1e-3)
+    assert np.all(np.abs(starts[:, 0] - gripper[0]) <= OBJECT_X_RANGE + 1e-3)
+    assert starts[:, 0].std() > 0.03  # x really is random
+    np.testing.assert_allclose(starts[:, 2], table_z, atol=5e-3)
+    # goal: the 0.2 x 0.2 square around (1.3, 1.0) at the far edge
+    many = np.concatenate([goals, inner.sample_desired_goals(2000)])
+    assert np.all(np.abs(many[:, :2] - np.array(GOAL_CENTRE)) <= GOAL_HALF_WIDTH + 1e-9)
+    assert np.all(many[:, :2].max(0) > np.array(GOAL_CENTRE) + 0.09)  # it fills the square
+    lift = many[:, 2] - table_z
+    if task == "FetchPush":
+        np.testing.assert_allclose(lift, 0.0, atol=1e-9)
+    else:  # half lifted by U(0, 0.45), half on the table
+        assert np.all((lift >= -1e-9) & (lift <= LIFT_HEIGHT + 1e-9))
+        assert 0.4 < (lift > 1e-9).mean() < 0.6
+        assert lift.max() > 0.4
+    # every sampled goal is a valid goal
+    assert np.all((many >= inner.goal_low) & (many <= inner.goal_high))
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_goal_setter_changes_desired_goal_and_sparse_reward_consistently(task):
+    env = make_env(task, seed=0)
+    inner = gym_unwrapped(env)
+    start = env.reset()["achieved_goal"]
+    # a goal at the resting object (same seed, same object start): reached, reward 0
+    env.set_seed(0)
+    td = env.reset(options={"goal": start.tolist()})
+    torch.testing.assert_close(td["desired_goal"], start)
+    td = env.step(td.set("action", torch.zeros(4)))
+    assert td["next", "reward"].item() == 0.0 and td["next", "is_success"].item()
+    torch.testing.assert_close(td["next", "desired_goal"], start)
+    # a goal 6 cm away (just past the 5 cm threshold): not reached, reward -1
+    far = start + torch.tensor([0.0, 0.06, 0.0])
+    env.set_seed(0)
+    td = env.reset(options={"goal": far.tolist()})
+    td = env.step(td.set("action", torch.zeros(4)))
+    assert td["next", "reward"].item() == -1.0 and not td["next", "is_success"].item()
+    torch.testing.assert_close(td["next", "desired_goal"], far)
+    assert inner.goal.tolist() == pytest.approx(far.tolist())
+    # without the option the next episode samples from the goal square again
+    assert abs(env.reset()["desired_goal"][1].item() - GOAL_CENTRE[1]) <= GOAL_HALF_WIDTH + 1e-6
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_check_env_specs_with_and_without_curriculum(task):
+    check_env_specs(make_env(task, seed=0))
+    transform = CurriculumGoalTransform(PassThroughGoalProposer(), distance_threshold=0.05, terminate_on_success=False)
+    env = make_env(task, seed=0).append_transform(transform)
+    check_env_specs(env)
+    rollout = env.rollout(50)
+    assert rollout["next", "truncated"][-1].item() and not rollout["next", "terminated"].any()
+
+
+def test_bad_goals_give_clear_errors():
+    env = gym.make("DiCuRLFetchPush-v0")
+    z = env.unwrapped.height_offset
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        env.reset(options={"goal": [1.3, 1.0]})
+    with pytest.raises(ValueError, match="outside the table"):
+        env.reset(options={"goal": [2.0, 1.0, z]})  # beyond the table's far x edge
+    with pytest.raises(ValueError, match="outside the table"):
+        env.reset(options={"goal": [1.3, 1.0, z + 0.3]})  # FetchPush goals stay on the table
+    with pytest.raises(ValueError, match="finite"):
+        env.reset(options={"goal": [1.3, float("nan"), z]})
+    with pytest.raises(ValueError, match="Unknown reset options"):
+        env.reset(options={"start": [0.0, 0.0]})
+    # the lifted goal is fine for PickAndPlace, and the TorchRL env passes the error on
+    pick = make_env("FetchPickAndPlace")
+    assert pick.reset(options={"goal": [1.3, 1.0, z + 0.3]})["desired_goal"][2].item() == pytest.approx(z + 0.3)
+    with pytest.raises(ValueError, match="outside the table"):
+        pick.reset(options={"goal": [1.3, 1.5, z]})
+
+
+# --------------------------------------------------------------------------- parts
+def test_normalisation_lives_in_the_networks_and_is_shared_with_the_targets():
+    env = make_env("FetchPush", seed=0)
+    norms = RunningNormalizer(25), RunningNormalizer(3)
+    actor, qvalue = make_ddpg_networks(env, hidden_dim=16, observation_normalizer=norms[0], goal_normalizer=norms[1])
+    loss, _ = make_ddpg_loss(actor, qvalue)
+    td = env.reset()
+    raw = td["observation"].clone()
+    before = qvalue(actor(td.clone()))["state_action_value"]
+    batch = env.rollout(50)
+    NormalizerHook(*norms)(batch)
+    assert norms[0].count == 50 and norms[1].count == 100  # desired and achieved goals
+    after = qvalue(actor(td.clone()))["state_action_value"]
+    assert not torch.allclose(before, after)  # the networks read the new statistics
+    torch.testing.assert_close(td["observation"], raw)  # the data stays raw
+    # the statistics are not copied into the loss's (target) parameters
+    names = [".".join(k) for k in loss.target_value_network_params.keys(True, True)]
+    assert names and not any("count" in n or "sum" in n for n in names)
+    normed = norms[0](batch["observation"])
+    assert normed.abs().max() <= 5.0
+
+
+def test_hgg_cost_uses_values_and_initial_distance():
+    achieved = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]]])
+    desired, initial = torch.tensor([[2.0, 0.0]]), torch.tensor([[0.0, 0.0]])
+    plain = hgg_cost(achieved, torch.zeros(1, 3), desired, initial, max_distance=5.0)
+    assert plain.cost.item() == pytest.approx(1.0) and plain.best_step.item() == 2
+    # a low value at the last step moves the choice to an earlier, better-valued step
+    values = torch.tensor([[0.0, 0.0, -30.0]])  # (1 - 0.98) * 5 / 5 * 30 = 0.6 extra cost
+    valued = hgg_cost(achieved, values, desired, initial, max_distance=5.0)
+    assert valued.best_step.item() == 1 and valued.cost.item() == pytest.approx(1.5)
+    shifted = hgg_cost(achieved, torch.zeros(1, 3), desired, torch.tensor([[0.0, 1.0]]), max_distance=5.0)
+    assert shifted.cost.item() == pytest.approx(1.0 + 3.0)  # c = 3 times ||a_0 - a0*||
+
+
+def test_hgg_proposer_matches_trajectories_to_tasks_within_bounds():
+    proposer = HGGGoalProposer(2, goal_low=[0.0, 0.0], goal_high=[3.0, 3.0], max_distance=4.0)
+    achieved = torch.tensor([[[0.0, 0.0], [2.5, 0.0]], [[0.0, 0.0], [0.0, 5.0]]])  # 5.0 is clipped to 3
+    desired = torch.tensor([[0.0, 3.0], [3.0, 0.0]])
+    selection = proposer.refresh(achieved, torch.zeros(2, 2), desired, torch.zeros(2, 2))
+    pairs = dict(zip(selection.candidate_index.tolist(), selection.desired_index.tolist()))
+    assert pairs == {0: 1, 1: 0}
+    torch.testing.assert_close(proposer.pool, torch.tensor([[2.5, 0.0], [0.0, 3.0]]))
+    goals = proposer.propose(torch.zeros(64, 2))
+    assert {tuple(g) for g in goals.tolist()} <= {(2.5, 0.0), (0.0, 3.0)}
+
+
+def test_diffusion_goal_loss_accepts_a_ddpg_loss():
+    env = make_env("FetchPush", seed=0)
+    actor, qvalue = make_ddpg_networks(env, hidden_dim=16)
+    ddpg, _ = make_ddpg_loss(actor, qvalue)
+    diffusion = GoalDiffusion(GoalDenoiser(3, 25, hidden_dim=16), goal_low=[1.05, 0.4, 0.4], goal_high=[1.55, 1.1, 0.9])
+    loss = DiffusionGoalLoss(diffusion, ddpg, AIMLoss(AIMPotential(3)), xi_d=5.0, xi_q=1.0, xi_r=1.0)
+    batch = env.rollout(8)
+    batch["task_goal"] = batch["desired_goal"]
+    out = loss(batch)
+    out["total_loss"].backward()
+    assert all(math.isfinite(out[k].item()) for k in ("loss_diffusion", "loss_q", "loss_aim"))
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in diffusion.parameters())
+    assert all(p.grad is None for p in ddpg.parameters())  # the agent is read, not trained
+
+
+# --------------------------------------------------------------------------- smoke runs
+@pytest.mark.parametrize("learner", ["ddpg_her", "hgg", "dicurl"])
+def test_smoke_run_of_each_learner(tmp_path, learner):
+    env = "FetchPickAndPlace" if learner == "dicurl" else "FetchPush"
+    cfg = tiny_cfg(tmp_path, learner=learner, env=env)
+    summary = train_fetch(cfg)
+    out = Path(cfg.output_dir)
+    with (out / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["env_steps"]) for r in rows] == [100, 200, 300]
+    assert all(0.0 <= float(r["success_rate"]) <= 1.0 and math.isfinite(float(r["mean_final_distance"])) for r in rows)
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["method"] == learner and on_disk["env"] == env and summary["env_steps"] >= 300
+    for name in ("loss_actor", "loss_value"):
+        values = _scalars(cfg.output_dir, name)
+        assert values and all(math.isfinite(v) for v in values), name
+    goals_csv = out / "curriculum_goals.csv"
+    assert goals_csv.exists() == (learner != "ddpg_her")
+    if learner == "ddpg_her":
+        return
+    run = build_fetch_run(cfg)  # a fresh build of the same config reads the goal bounds
+    low, high = (torch.as_tensor(x, dtype=torch.float32) for x in (gym_unwrapped(run.eval_env).goal_low,
+                                                                     gym_unwrapped(run.eval_env).goal_high))
+    with goals_csv.open() as f:
+        goals = torch.tensor([[float(r[f"goal_{i}"]) for i in range(3)] for r in csv.DictReader(f)])
+    assert len(goals) and bool(((goals >= low - 1e-5) & (goals <= high + 1e-5)).all())
+    if learner == "hgg":
+        assert all(-50.0 <= v <= 0.0 for v in _scalars(cfg.output_dir, "curriculum/hgg_value_mean"))
+    else:
+        for name in ("curriculum/loss_diffusion", "curriculum/loss_q", "curriculum/loss_aim", "aim/loss_aim"):
+            values = _scalars(cfg.output_dir, name)
+            assert values and all(math.isfinite(v) for v in values), name
+
+
+def test_dicurl_trains_ddpg_on_the_sparse_reward_and_resumes_normalisation(tmp_path):
+    cfg = tiny_cfg(tmp_path, learner="dicurl", total_steps=200)
+    train_fetch(cfg)
+    run = build_fetch_run(tiny_cfg(tmp_path, learner="dicurl", total_steps=300))
+
+    assert resume_if_possible(run) and run.trainer.collected_frames == 200
+    assert run.normalizers[0].count == 200  # the running statistics came back
+    sample = run.replay_buffer.sample(64)
+    # the agent's reward, relabelled or not, is the sparse one: AIM only shapes the curriculum
+    assert set(sample["next", "reward"].unique().tolist()) <= {0.0, -1.0}
+    distance = (sample["next", "achieved_goal"] - sample["desired_goal"]).norm(dim=-1, keepdim=True)
+    torch.testing.assert_close(sample["next", "reward"], -(distance > 0.05).float())
+    assert run.curriculum.proposer.diffusion is run.diffusion
