@@ -11,31 +11,19 @@ with Ctrl-C (or ``kill``) and run the same command again: it resumes from its ch
 """
 from __future__ import annotations
 
-import logging
-import sys
-
 import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_dicurl.trainers import DiCuRLConfig, train
+from torchrl_dicurl.trainers.dicurl import main_from_cli
 
 ConfigStore.instance().store(name="dicurl_schema", node=DiCuRLConfig)
 
 
 @hydra.main(version_base=None, config_path="config", config_name="train_dicurl")
 def main(cfg: DictConfig) -> None:
-    config = DiCuRLConfig(**OmegaConf.to_container(cfg, resolve=True))
-    try:
-        summary = train(config)
-    except KeyboardInterrupt as stop:
-        logging.getLogger(__name__).warning("%s: run the same command again to resume", stop)
-        sys.exit(130)
-    logging.getLogger(__name__).info(
-        "done: %d env steps, final success %.2f, steps to success 1.0: %s (summary in %s/summary.json)",
-        summary["env_steps"], summary["final_success_rate"] or 0.0,
-        summary["steps_to_success_1.0"], config.output_dir,
-    )
+    main_from_cli(train, DiCuRLConfig(**OmegaConf.to_container(cfg, resolve=True)))
 
 
 if __name__ == "__main__":

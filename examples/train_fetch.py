@@ -11,31 +11,19 @@ The output dir gets ``metrics.csv`` (test success over env steps) and ``summary.
 """
 from __future__ import annotations
 
-import logging
-import sys
-
 import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_dicurl.trainers import FetchConfig, train_fetch
+from torchrl_dicurl.trainers.dicurl import main_from_cli
 
 ConfigStore.instance().store(name="fetch_schema", node=FetchConfig)
 
 
 @hydra.main(version_base=None, config_path="config", config_name="train_fetch")
 def main(cfg: DictConfig) -> None:
-    config = FetchConfig(**OmegaConf.to_container(cfg, resolve=True))
-    try:
-        summary = train_fetch(config)
-    except KeyboardInterrupt as stop:
-        logging.getLogger(__name__).warning("%s: run the same command again to resume", stop)
-        sys.exit(130)
-    logging.getLogger(__name__).info(
-        "done: %d env steps, final success %.2f, steps to success 1.0: %s (summary in %s/summary.json)",
-        summary["env_steps"], summary["final_success_rate"] or 0.0,
-        summary["steps_to_success_1.0"], config.output_dir,
-    )
+    main_from_cli(train_fetch, FetchConfig(**OmegaConf.to_container(cfg, resolve=True)))
 
 
 if __name__ == "__main__":

@@ -16,6 +16,15 @@ plain SAC from a random feasible start (Fig. 5). The ablations of Fig. 4 are
 ``method=dicurl xi_q=0`` (no Q) and ``method=dicurl xi_r=0`` (no AIM)."""
 
 
+def _check_run_settings(cfg: Any) -> None:
+    """The checks every run config shares: a known logger and positive sizes."""
+    if cfg.logger not in ("csv", "tensorboard", "wandb"):
+        raise ValueError(f"logger must be 'csv', 'tensorboard' or 'wandb', got {cfg.logger!r}")
+    for name in ("total_steps", "batch_size", "frames_per_batch", "eval_episodes"):
+        if getattr(cfg, name) <= 0:
+            raise ValueError(f"{name} must be positive, got {getattr(cfg, name)}")
+
+
 @dataclass
 class DiCuRLConfig:
     """All settings of one run. Defaults follow the authors' maze runs.
@@ -88,13 +97,7 @@ class DiCuRLConfig:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.reward not in ("aim", "sparse"):
             raise ValueError(f"reward must be 'aim' or 'sparse', got {self.reward!r}")
-        if self.logger not in ("csv", "tensorboard", "wandb"):
-            raise ValueError(
-                f"logger must be 'csv', 'tensorboard' or 'wandb', got {self.logger!r}"
-            )
-        for name in ("total_steps", "batch_size", "frames_per_batch", "eval_episodes"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        _check_run_settings(self)
 
     @property
     def uses_curriculum(self) -> bool:
@@ -190,11 +193,7 @@ class FetchConfig:
             raise ValueError(f"learner must be one of {FETCH_LEARNERS}, got {self.learner!r}")
         if self.env not in ("FetchPush", "FetchPickAndPlace"):
             raise ValueError(f"env must be 'FetchPush' or 'FetchPickAndPlace', got {self.env!r}")
-        if self.logger not in ("csv", "tensorboard", "wandb"):
-            raise ValueError(f"logger must be 'csv', 'tensorboard' or 'wandb', got {self.logger!r}")
-        for name in ("total_steps", "batch_size", "frames_per_batch", "eval_episodes"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        _check_run_settings(self)
 
     @property
     def method(self) -> str:

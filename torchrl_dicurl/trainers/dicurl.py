@@ -10,8 +10,9 @@ import dataclasses
 import json
 import logging
 import signal
+import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,6 +113,21 @@ def _replay_reward(cfg: DiCuRLConfig, aim_loss: AIMLoss):
     return sparse_reward
 
 
+def prepare_run(cfg: Any) -> Path:
+    """Sets torch's threads and seeds torch and numpy from ``cfg``; creates its output dir.
+
+    Returns:
+        ``Path(cfg.output_dir)``.
+    """
+    if cfg.num_threads is not None:
+        torch.set_num_threads(cfg.num_threads)
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    output_dir = Path(cfg.output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    return output_dir
+
+
 def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
     """Builds every part of a run from its config (nothing is trained yet).
 
@@ -126,13 +142,7 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         ...                    output_dir="/tmp/dicurl-doc")  # doctest: +SKIP
         >>> run = build_run(cfg)  # doctest: +SKIP
     """
-    if cfg.num_threads is not None:
-        torch.set_num_threads(cfg.num_threads)
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    output_dir = Path(cfg.output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
-
+    output_dir = prepare_run(cfg)
     base_env = make_env(cfg.env, seed=cfg.seed, device=cfg.device, **_env_kwargs(cfg))
     maze = _maze(base_env)
     goal_dim, state_dim = maze.goal_low.shape[0], base_env.observation_spec["observation"].shape[-1]
@@ -323,3 +333,23 @@ def train_run(run: Any) -> dict[str, Any]:
     summary = summarize(run)
     Path(cfg.output_dir, "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def main_from_cli(train_fn: Callable[[Any], dict[str, Any]], config: Any) -> None:
+    """What the Hydra example scripts do with their config: train, log the outcome, and exit
+    with status 130 after an interrupt (the checkpoint is saved; the same command resumes).
+
+    Examples:
+        >>> main_from_cli(train, DiCuRLConfig(**overrides))  # doctest: +SKIP
+    """
+    log = logging.getLogger("__main__")
+    try:
+        summary = train_fn(config)
+    except KeyboardInterrupt as stop:
+        log.warning("%s: run the same command again to resume", stop)
+        sys.exit(130)
+    log.info(
+        "done: %d env steps, final success %.2f, steps to success 1.0: %s (summary in %s/summary.json)",
+        summary["env_steps"], summary["final_success_rate"] or 0.0,
+        summary["steps_to_success_1.0"], config.output_dir,
+    )

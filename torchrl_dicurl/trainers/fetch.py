@@ -54,7 +54,7 @@ from torchrl_dicurl.trainers.builders import (
     make_trainer,
 )
 from torchrl_dicurl.trainers.config import FetchConfig
-from torchrl_dicurl.trainers.dicurl import train_run
+from torchrl_dicurl.trainers.dicurl import prepare_run, train_run
 from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHook, HGGHook, NormalizerHook
 from torchrl_dicurl.trainers.trajectories import TrajectoryPool
 from torchrl_dicurl.transforms.curriculum import CurriculumGoalTransform, sparse_goal_reward
@@ -126,13 +126,7 @@ def build_fetch_run(cfg: FetchConfig) -> FetchRun:
         >>> type(run.proposer).__name__, run.curriculum.distance_threshold
         ('HGGGoalProposer', 0.05)
     """
-    if cfg.num_threads is not None:
-        torch.set_num_threads(cfg.num_threads)
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    output_dir = Path(cfg.output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
-
+    output_dir = prepare_run(cfg)
     base_env = make_env(cfg.env, seed=cfg.seed, device=cfg.device, **cfg.env_kwargs)
     task = gym_unwrapped(base_env)
     goal_dim, obs_dim = task.goal_low.shape[0], base_env.observation_spec["observation"].shape[-1]
