@@ -88,7 +88,6 @@ def max_initial_distance(task: Any, n: int = 1000) -> float:
 
     Examples:
         >>> from torchrl_dicurl.envs import gym_unwrapped, make_env
-from torchrl_dicurl.envs.registration import FETCH_HORIZON
         >>> d = max_initial_distance(gym_unwrapped(make_env("FetchPush", seed=0)))
         >>> 0.2 < d < 0.7
         True
