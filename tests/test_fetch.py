@@ -152,6 +152,20 @@ def test_normalisation_lives_in_the_networks_and_is_shared_with_the_targets():
     assert normed.abs().max() <= 5.0
 
 
+@pytest.mark.parametrize("clip", [True, False])
+def test_critic_targets_are_clipped_to_the_sparse_return_range(clip):
+    env = make_env("FetchPush", seed=0)
+    actor, qvalue = make_ddpg_networks(env, hidden_dim=16)
+    with torch.no_grad():  # an over-optimistic critic: Q about +10 everywhere
+        qvalue.module[-1].bias.fill_(10.0)
+    loss, _ = make_ddpg_loss(actor, qvalue, gamma=0.98, clip_target=(-50.0, 0.0) if clip else None)
+    out = loss(env.rollout(20))
+    if clip:
+        assert out["target_value_max"].item() <= 0.0 and out["target_value"].min().item() >= -50.0
+    else:  # what HER's clip_return prevents
+        assert out["target_value_max"].item() > 5.0
+
+
 def test_hgg_cost_uses_values_and_initial_distance():
     achieved = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]]])
     desired, initial = torch.tensor([[2.0, 0.0]]), torch.tensor([[0.0, 0.0]])

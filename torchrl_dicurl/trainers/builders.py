@@ -27,6 +27,7 @@ from torchrl.modules import (
     ValueOperator,
 )
 from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate
+from torchrl.objectives.value import TD0Estimator
 from torchrl.record.loggers import Logger, generate_exp_name, get_logger
 from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 
@@ -283,12 +284,43 @@ def make_ddpg_exploration(
     )
 
 
+class ClippedTD0Estimator(TD0Estimator):
+    """TD(0) targets clipped to ``[low, high]`` (the HER code's ``clip_return``).
+
+    With rewards in ``{-1, 0}`` every true return lies in ``[-1 / (1 - gamma), 0]``;
+    clipping the bootstrapped target to that range keeps the critic from drifting above 0
+    (or below the floor) on the rarely visited goals HER relabels with.
+
+    Keyword Args:
+        low, high: the target range.
+        **kwargs: :class:`~torchrl.objectives.value.TD0Estimator`'s (``gamma``,
+            ``value_network``, ...).
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> est = ClippedTD0Estimator(gamma=0.98, value_network=None, low=-50.0, high=0.0)
+        >>> td = TensorDict({"next": {"reward": torch.zeros(2, 1), "done": torch.zeros(2, 1, dtype=torch.bool),
+        ...                           "terminated": torch.zeros(2, 1, dtype=torch.bool)}}, [2])
+        >>> est.value_estimate(td, next_value=torch.tensor([[5.0], [-100.0]]))
+        tensor([[  0.],
+                [-50.]])
+    """
+
+    def __init__(self, *, low: float, high: float, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.low, self.high = float(low), float(high)
+
+    def value_estimate(self, tensordict: TensorDictBase, *args: Any, **kwargs: Any) -> Tensor:
+        return super().value_estimate(tensordict, *args, **kwargs).clamp(self.low, self.high)
+
+
 def make_ddpg_loss(
     actor: TensorDictSequential,
     qvalue: ValueOperator,
     *,
     gamma: float = 0.98,
     polyak: float = 0.95,
+    clip_target: tuple[float, float] | None = None,
 ) -> tuple[DDPGLoss, SoftUpdate]:
     """TorchRL's DDPG loss with target actor and critic, soft-updated with ``polyak``.
 
@@ -297,6 +329,8 @@ def make_ddpg_loss(
         qvalue: the Q network of :func:`make_ddpg_networks`.
         gamma: discount factor (HER/HGG: 0.98).
         polyak: target <- polyak target + (1 - polyak) online (HER/HGG: 0.95).
+        clip_target: if given, ``(low, high)`` bounds of the critic's TD(0) target
+            (:class:`ClippedTD0Estimator`); HER/HGG use ``(-1 / (1 - gamma), 0)``.
 
     Returns:
         ``(loss, target_updater)``.
@@ -304,12 +338,20 @@ def make_ddpg_loss(
     Examples:
         >>> from torchrl_dicurl.envs import make_env
         >>> actor, qvalue = make_ddpg_networks(make_env("FetchPush"), hidden_dim=32)
-        >>> loss, updater = make_ddpg_loss(actor, qvalue)
-        >>> loss.delay_actor, loss.delay_value
-        (True, True)
+        >>> loss, updater = make_ddpg_loss(actor, qvalue, clip_target=(-50.0, 0.0))
+        >>> loss.delay_actor, loss.delay_value, type(loss.value_estimator).__name__
+        (True, True, 'ClippedTD0Estimator')
     """
     loss = DDPGLoss(actor, qvalue, delay_actor=True, delay_value=True, loss_function="l2")
     loss.make_value_estimator(gamma=gamma)
+    if clip_target is not None:
+        default = loss.value_estimator
+        clipped = ClippedTD0Estimator(
+            gamma=gamma, value_network=loss.actor_critic, low=clip_target[0], high=clip_target[1]
+        )
+        clipped.set_keys(**{k: getattr(default.tensor_keys, k) for k in ("value", "reward", "done", "terminated")})
+        # the property's setter; nn.Module.__setattr__ would register a submodule instead
+        type(loss).value_estimator.fset(loss, clipped)
     return loss, SoftUpdate(loss, eps=polyak)
 
 

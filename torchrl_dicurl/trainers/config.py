@@ -152,6 +152,7 @@ class FetchConfig:
     noise_std: float = 0.2  # Gaussian action noise (HER / HGG)
     random_eps: float = 0.3  # probability of a uniformly random action (HER / HGG)
     normalizer_clip: float = 5.0
+    clip_target: bool = True  # critic targets clipped to [-1 / (1 - gamma), 0] (HER's clip_return)
     distance_threshold: float = 0.05  # sparse reward -(d > 0.05)
 
     # curriculum (shared by HGG and DiCuRL)

@@ -149,7 +149,10 @@ def build_fetch_run(cfg: FetchConfig) -> FetchRun:
         train_env, hidden_dim=cfg.hidden_dim, num_layers=cfg.num_layers, device=cfg.device,
         observation_normalizer=normalizers[0], goal_normalizer=normalizers[1],
     )
-    agent_loss, target_updater = make_ddpg_loss(actor, qvalue, gamma=cfg.gamma, polyak=cfg.polyak)
+    agent_loss, target_updater = make_ddpg_loss(
+        actor, qvalue, gamma=cfg.gamma, polyak=cfg.polyak,
+        clip_target=(-1.0 / (1.0 - cfg.gamma), 0.0) if cfg.clip_target else None,
+    )
 
     def sparse_reward(td):
         return sparse_goal_reward(td["next", "achieved_goal"], td["desired_goal"], cfg.distance_threshold)
