@@ -1,4 +1,4 @@
-"""Small builders for the TorchRL parts of a DiCuRL run: one function per part.
+"""Small builders for the TorchRL parts of a run (SAC for the mazes, DDPG for Fetch).
 
 They follow the layout of TorchRL's own SAC example (``make_*`` helpers that each build one
 thing) so the training script reads as a list of parts.
@@ -6,17 +6,33 @@ thing) so the training script reads as a list of parts.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
-from torchrl.data import HERReplayBuffer, LazyTensorStorage
+from torchrl.checkpoint import Checkpoint, CheckpointRotation
+from torchrl.collectors import Collector
+from torchrl.data import HERReplayBuffer, LazyTensorStorage, ReplayBuffer, TensorSpec
 from torchrl.envs import EnvBase
-from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
-from torchrl.objectives import SACLoss, SoftUpdate
+from torchrl.modules import (
+    MLP,
+    AdditiveGaussianModule,
+    EGreedyModule,
+    ProbabilisticActor,
+    TanhModule,
+    TanhNormal,
+    ValueOperator,
+)
+from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate
+from torchrl.objectives.value import TD0Estimator
 from torchrl.record.loggers import Logger, generate_exp_name, get_logger
+from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 
+from torchrl_dicurl.modules.normalization import NormalizedInputs, RunningNormalizer
+from torchrl_dicurl.trainers.hooks import DetachedOptimizationStepper
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 
 OBSERVATION_KEY = "observation"
@@ -191,6 +207,170 @@ class _HERReplayBuffer(HERReplayBuffer):
         return length, cursor, full
 
 
+def make_ddpg_networks(
+    env: EnvBase,
+    *,
+    hidden_dim: int = 256,
+    num_layers: int = 3,
+    observation_normalizer: RunningNormalizer | None = None,
+    goal_normalizer: RunningNormalizer | None = None,
+    device: torch.device | str = "cpu",
+) -> tuple[TensorDictSequential, ValueOperator]:
+    """Goal-conditioned DDPG actor (deterministic, tanh-bounded) and Q network.
+
+    Both read ``observation`` and ``desired_goal`` (the Q network also ``action``) in raw
+    coordinates and normalise them inside the network with the given running normalisers
+    (:class:`~torchrl_dicurl.modules.NormalizedInputs`), so the replay buffer, HER and the
+    curriculum keep world coordinates. The HER paper's Fetch setting: 3 x 256 ReLU.
+
+    Args:
+        env: the (transformed) training env, read for its action spec.
+        hidden_dim: width of each hidden layer (HER/HGG: 256).
+        num_layers: number of hidden layers (HER/HGG: 3).
+        observation_normalizer: running statistics of the observation (shared by both
+            networks); ``None`` feeds it raw.
+        goal_normalizer: the same for the goal.
+        device: where the networks live.
+
+    Returns:
+        ``(actor, qvalue)``; the actor writes ``action`` (no exploration noise, see
+        :func:`make_ddpg_exploration`).
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> env = make_env("FetchPush")
+        >>> norms = RunningNormalizer(25), RunningNormalizer(3)
+        >>> actor, qvalue = make_ddpg_networks(env, hidden_dim=32, observation_normalizer=norms[0],
+        ...                                    goal_normalizer=norms[1])
+        >>> td = qvalue(actor(env.reset()))
+        >>> td["action"].shape, td["state_action_value"].shape
+        (torch.Size([4]), torch.Size([1]))
+    """
+    action_spec = env.full_action_spec[env.action_key]
+    normalizers = [observation_normalizer, goal_normalizer]
+
+    def mlp(out_features: int) -> nn.Module:
+        net = MLP(out_features=out_features, num_cells=[hidden_dim] * num_layers,
+                  activation_class=nn.ReLU, device=device)
+        return NormalizedInputs(net, normalizers) if any(n is not None for n in normalizers) else net
+
+    actor = TensorDictSequential(
+        TensorDictModule(mlp(action_spec.shape[-1]), in_keys=[OBSERVATION_KEY, GOAL_KEY], out_keys=["param"]),
+        TanhModule(in_keys=["param"], out_keys=["action"], spec=action_spec),
+    )
+    qvalue = ValueOperator(mlp(1), in_keys=[OBSERVATION_KEY, GOAL_KEY, "action"])
+    with torch.no_grad():  # lazy layers get their shapes from one forward pass
+        qvalue(actor(env.reset().to(device)))
+    return actor, qvalue
+
+
+def make_ddpg_exploration(
+    actor: TensorDictSequential,
+    action_spec: TensorSpec,
+    *,
+    noise_std: float = 0.2,
+    random_eps: float = 0.3,
+) -> TensorDictSequential:
+    """The HER paper's exploration: Gaussian noise on the action, and a uniformly random
+    action with probability ``random_eps`` (TorchRL's ``AdditiveGaussianModule`` and
+    ``EGreedyModule``, both at constant strength). Deterministic exploration (evaluation)
+    turns both off.
+
+    Args:
+        actor: the deterministic actor.
+        action_spec: the env's action spec (bounds of the noisy and the random actions).
+        noise_std: std of the Gaussian noise (HER/HGG: 0.2 of the action range 1).
+        random_eps: probability of a random action (HER/HGG: 0.3).
+
+    Returns:
+        The exploration policy, for the collector.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> env = make_env("FetchPush")
+        >>> actor, _ = make_ddpg_networks(env, hidden_dim=32)
+        >>> policy = make_ddpg_exploration(actor, env.action_spec)
+        >>> bool(policy(env.reset())["action"].abs().max() <= 1.0)
+        True
+    """
+    return TensorDictSequential(
+        actor,
+        AdditiveGaussianModule(action_spec, sigma_init=noise_std, sigma_end=noise_std, safe=True),
+        EGreedyModule(action_spec, eps_init=random_eps, eps_end=random_eps),
+    )
+
+
+class ClippedTD0Estimator(TD0Estimator):
+    """TD(0) targets clipped to ``[low, high]`` (the HER code's ``clip_return``).
+
+    With rewards in ``{-1, 0}`` every true return lies in ``[-1 / (1 - gamma), 0]``;
+    clipping the bootstrapped target to that range keeps the critic from drifting above 0
+    (or below the floor) on the rarely visited goals HER relabels with.
+
+    Keyword Args:
+        low, high: the target range.
+        **kwargs: :class:`~torchrl.objectives.value.TD0Estimator`'s (``gamma``,
+            ``value_network``, ...).
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> est = ClippedTD0Estimator(gamma=0.98, value_network=None, low=-50.0, high=0.0)
+        >>> td = TensorDict({"next": {"reward": torch.zeros(2, 1), "done": torch.zeros(2, 1, dtype=torch.bool),
+        ...                           "terminated": torch.zeros(2, 1, dtype=torch.bool)}}, [2])
+        >>> est.value_estimate(td, next_value=torch.tensor([[5.0], [-100.0]]))
+        tensor([[  0.],
+                [-50.]])
+    """
+
+    def __init__(self, *, low: float, high: float, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.low, self.high = float(low), float(high)
+
+    def value_estimate(self, tensordict: TensorDictBase, *args: Any, **kwargs: Any) -> Tensor:
+        return super().value_estimate(tensordict, *args, **kwargs).clamp(self.low, self.high)
+
+
+def make_ddpg_loss(
+    actor: TensorDictSequential,
+    qvalue: ValueOperator,
+    *,
+    gamma: float = 0.98,
+    polyak: float = 0.95,
+    clip_target: tuple[float, float] | None = None,
+) -> tuple[DDPGLoss, SoftUpdate]:
+    """TorchRL's DDPG loss with target actor and critic, soft-updated with ``polyak``.
+
+    Args:
+        actor: the deterministic actor of :func:`make_ddpg_networks`.
+        qvalue: the Q network of :func:`make_ddpg_networks`.
+        gamma: discount factor (HER/HGG: 0.98).
+        polyak: target <- polyak target + (1 - polyak) online (HER/HGG: 0.95).
+        clip_target: if given, ``(low, high)`` bounds of the critic's TD(0) target
+            (:class:`ClippedTD0Estimator`); HER/HGG use ``(-1 / (1 - gamma), 0)``.
+
+    Returns:
+        ``(loss, target_updater)``.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> actor, qvalue = make_ddpg_networks(make_env("FetchPush"), hidden_dim=32)
+        >>> loss, updater = make_ddpg_loss(actor, qvalue, clip_target=(-50.0, 0.0))
+        >>> loss.delay_actor, loss.delay_value, type(loss.value_estimator).__name__
+        (True, True, 'ClippedTD0Estimator')
+    """
+    loss = DDPGLoss(actor, qvalue, delay_actor=True, delay_value=True, loss_function="l2")
+    loss.make_value_estimator(gamma=gamma)
+    if clip_target is not None:
+        default = loss.value_estimator
+        clipped = ClippedTD0Estimator(
+            gamma=gamma, value_network=loss.actor_critic, low=clip_target[0], high=clip_target[1]
+        )
+        clipped.set_keys(**{k: getattr(default.tensor_keys, k) for k in ("value", "reward", "done", "terminated")})
+        # the property's setter; nn.Module.__setattr__ would register a submodule instead
+        type(loss).value_estimator.fset(loss, clipped)
+    return loss, SoftUpdate(loss, eps=polyak)
+
+
 def make_her_replay_buffer(
     reward: Callable[[TensorDictBase], torch.Tensor] | AIMRewardTransform,
     *,
@@ -248,3 +428,62 @@ def make_logger(kind: str, output_dir: str, exp_name: str | None = None) -> Logg
     """
     exp_name = exp_name or generate_exp_name("DiCuRL", "run")
     return get_logger(kind, logger_name=output_dir, experiment_name=exp_name)
+
+
+def make_trainer(
+    cfg: Any,
+    collector: Collector,
+    loss: LossModule,
+    target_updater: SoftUpdate,
+    replay_buffer: ReplayBuffer,
+    output_dir: Path,
+    checkpoint: Checkpoint,
+) -> Trainer:
+    """TorchRL's ``Trainer`` for an off-policy agent with a replay buffer and target nets.
+
+    One optimiser (Adam, ``cfg.lr``) over ``loss``; ``optim_steps_per_batch =
+    frames_per_batch * updates_per_step``; each optimisation batch is sampled from
+    ``replay_buffer`` (``cfg.batch_size``), every collected batch is stored in it, and the
+    target networks are updated after each step. Checkpoints go to
+    ``output_dir/checkpoints`` every ``cfg.checkpoint_every_steps`` env steps, logs to
+    ``output_dir/logs``.
+
+    Args:
+        cfg: a run config with ``total_steps``, ``frames_per_batch``, ``updates_per_step``,
+            ``lr``, ``batch_size``, ``logger``, ``progress_bar``, ``checkpoint_every_steps``.
+        collector: the collector (``total_frames=-1``: the Trainer stops at
+            ``cfg.total_steps``, also after a resume).
+        loss: the agent's loss.
+        target_updater: its target-network updater.
+        replay_buffer: the agent's replay buffer.
+        output_dir: the run's output directory.
+        checkpoint: what the checkpoint holds beyond the trainer's own modules.
+
+    Returns:
+        The trainer; hooks are registered on it afterwards.
+
+    Examples:
+        >>> trainer = make_trainer(cfg, collector, loss, updater, rb, out, Checkpoint())  # doctest: +SKIP
+    """
+    trainer = Trainer(
+        collector=collector,
+        total_frames=cfg.total_steps,
+        frame_skip=1,
+        optim_steps_per_batch=max(1, round(cfg.frames_per_batch * cfg.updates_per_step)),
+        loss_module=loss,
+        optimizer=torch.optim.Adam(loss.parameters(), lr=cfg.lr),
+        optimization_stepper=DetachedOptimizationStepper(),
+        logger=make_logger(cfg.logger, str(output_dir), exp_name="logs"),
+        progress_bar=cfg.progress_bar,
+        log_interval=0,
+        save_trainer_interval=cfg.checkpoint_every_steps,
+        checkpoint=checkpoint,
+        checkpoint_rotation=CheckpointRotation(Path(output_dir) / "checkpoints", keep_last=1),
+    )
+    # ReplayBufferTrainer.register would also add a priority update this uniform buffer lacks
+    replay_hook = ReplayBufferTrainer(replay_buffer, batch_size=cfg.batch_size)
+    trainer.register_op("batch_process", replay_hook.extend)
+    trainer.register_op("process_optim_batch", replay_hook.sample)
+    trainer.register_module("replay_buffer", replay_hook)
+    trainer.register_op("post_optim", TargetNetUpdaterHook(target_updater))
+    return trainer

@@ -10,8 +10,9 @@ import dataclasses
 import json
 import logging
 import signal
+import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +23,7 @@ import torch
 from torchrl.checkpoint import Checkpoint, CheckpointRotation, GlobalRNGState
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, TransformedEnv
-from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
+from torchrl.trainers import Trainer
 
 from torchrl_dicurl.curriculum.proposers import (
     DiffusionGoalProposer,
@@ -30,19 +31,19 @@ from torchrl_dicurl.curriculum.proposers import (
     GoalProposer,
     PassThroughGoalProposer,
 )
-from torchrl_dicurl.envs import SUCCESS_DISTANCE, make_env
+from torchrl_dicurl.envs import SUCCESS_DISTANCE, gym_unwrapped, make_env
 from torchrl_dicurl.modules.aim import AIMPotential
 from torchrl_dicurl.modules.diffusion import GoalDenoiser, GoalDiffusion
 from torchrl_dicurl.objectives.aim import AIMLoss
 from torchrl_dicurl.objectives.diffusion_goal import DiffusionGoalLoss
 from torchrl_dicurl.trainers.builders import (
     make_her_replay_buffer,
-    make_logger,
     make_sac_loss,
     make_sac_networks,
+    make_trainer,
 )
 from torchrl_dicurl.trainers.config import DiCuRLConfig
-from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, DetachedOptimizationStepper, EvaluationHook
+from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHook
 from torchrl_dicurl.trainers.trajectories import TrajectoryPool
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 from torchrl_dicurl.transforms.curriculum import CurriculumGoalTransform, sparse_goal_reward
@@ -70,7 +71,7 @@ class DiCuRLRun:
 
 def _maze(env: EnvBase) -> Any:
     """The gymnasium maze behind a TorchRL env (for goal bounds and desired-goal samples)."""
-    return env.base_env._env.unwrapped
+    return gym_unwrapped(env)
 
 
 def _make_proposer(cfg: DiCuRLConfig, diffusion: GoalDiffusion, maze: Any) -> GoalProposer:
@@ -122,6 +123,21 @@ def _replay_reward(cfg: DiCuRLConfig, aim_loss: AIMLoss):
     return sparse_reward
 
 
+def prepare_run(cfg: Any) -> Path:
+    """Sets torch's threads and seeds torch and numpy from ``cfg``; creates its output dir.
+
+    Returns:
+        ``Path(cfg.output_dir)``.
+    """
+    if cfg.num_threads is not None:
+        torch.set_num_threads(cfg.num_threads)
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    output_dir = Path(cfg.output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    return output_dir
+
+
 def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
     """Builds every part of a run from its config (nothing is trained yet).
 
@@ -136,13 +152,7 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         ...                    output_dir="/tmp/dicurl-doc")  # doctest: +SKIP
         >>> run = build_run(cfg)  # doctest: +SKIP
     """
-    if cfg.num_threads is not None:
-        torch.set_num_threads(cfg.num_threads)
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    output_dir = Path(cfg.output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
-
+    output_dir = prepare_run(cfg)
     base_env = make_env(cfg.env, seed=cfg.seed, device=cfg.device, **_env_kwargs(cfg))
     maze = _maze(base_env)
     goal_dim, state_dim = maze.goal_low.shape[0], base_env.observation_spec["observation"].shape[-1]
@@ -178,27 +188,10 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         auto_register_policy_transforms=False,  # the MLP policy needs no extra transform
     )
     checkpoint_dir = output_dir / "checkpoints"
-    trainer = Trainer(
-        collector=collector,
-        total_frames=cfg.total_steps,
-        frame_skip=1,
-        optim_steps_per_batch=max(1, round(cfg.frames_per_batch * cfg.updates_per_step)),
-        loss_module=sac_loss,
-        optimizer=torch.optim.Adam(sac_loss.parameters(), lr=cfg.lr),
-        optimization_stepper=DetachedOptimizationStepper(),
-        logger=make_logger(cfg.logger, str(output_dir), exp_name="logs"),
-        progress_bar=cfg.progress_bar,
-        log_interval=0,
-        save_trainer_interval=cfg.checkpoint_every_steps,
-        checkpoint=Checkpoint(rng=GlobalRNGState(), diffusion=diffusion, aim=aim_loss),
-        checkpoint_rotation=CheckpointRotation(checkpoint_dir, keep_last=1),
+    trainer = make_trainer(
+        cfg, collector, sac_loss, target_updater, replay_buffer, output_dir,
+        Checkpoint(rng=GlobalRNGState(), diffusion=diffusion, aim=aim_loss),
     )
-    # ReplayBufferTrainer.register would also add a priority update this uniform buffer lacks
-    replay_hook = ReplayBufferTrainer(replay_buffer, batch_size=cfg.batch_size)
-    trainer.register_op("batch_process", replay_hook.extend)
-    trainer.register_op("process_optim_batch", replay_hook.sample)
-    trainer.register_module("replay_buffer", replay_hook)
-    trainer.register_op("post_optim", TargetNetUpdaterHook(target_updater))
     if cfg.reward == "aim" or cfg.uses_curriculum:
         aim_optimizer = torch.optim.Adam(aim_loss.parameters(), lr=cfg.aim_lr)
         capacity = cfg.resolved_aim_buffer_capacity
@@ -243,7 +236,7 @@ def steps_to_success(history: list[dict[str, float]], threshold: float) -> int |
     return None
 
 
-def summarize(run: DiCuRLRun) -> dict[str, Any]:
+def summarize(run: Any) -> dict[str, Any]:
     """The run's ``summary.json`` content: steps to success 0.3 and 1.0, final success, time."""
     history = run.evaluation.history
     return {
@@ -299,7 +292,7 @@ def stop_on_signals(trainer: Trainer) -> Iterator[list[str]]:
             signal.signal(sig, old)
 
 
-def resume_if_possible(run: DiCuRLRun) -> bool:
+def resume_if_possible(run: Any) -> bool:
     """Loads the newest checkpoint of the run's output dir, if there is one."""
     if not run.cfg.resume:
         return False
@@ -329,7 +322,20 @@ def train(cfg: DiCuRLConfig) -> dict[str, Any]:
         >>> summary = train(DiCuRLConfig(total_steps=2000, output_dir="/tmp/run"))  # doctest: +SKIP
         >>> summary["final_success_rate"]  # doctest: +SKIP
     """
-    run = build_run(cfg)
+    return train_run(build_run(cfg))
+
+
+def train_run(run: Any) -> dict[str, Any]:
+    """Resumes (if possible), trains and summarises an assembled run (see :func:`train`).
+
+    ``run`` needs ``cfg`` (with ``total_steps``, ``output_dir``, ``resume``, ``env``,
+    ``method``, ``seed``), ``trainer``, ``evaluation`` and ``checkpoint_dir``, as
+    :class:`DiCuRLRun` and the Fetch trainer's run have.
+
+    Examples:
+        >>> summary = train_run(build_run(cfg))  # doctest: +SKIP
+    """
+    cfg = run.cfg
     resume_if_possible(run)
     # a finished run resumed again would otherwise collect one more batch
     if run.trainer.collected_frames < cfg.total_steps and not run.evaluation.reached_stop():
@@ -340,3 +346,23 @@ def train(cfg: DiCuRLConfig) -> dict[str, Any]:
     summary = summarize(run)
     Path(cfg.output_dir, "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def main_from_cli(train_fn: Callable[[Any], dict[str, Any]], config: Any) -> None:
+    """What the Hydra example scripts do with their config: train, log the outcome, and exit
+    with status 130 after an interrupt (the checkpoint is saved; the same command resumes).
+
+    Examples:
+        >>> main_from_cli(train, DiCuRLConfig(**overrides))  # doctest: +SKIP
+    """
+    log = logging.getLogger("__main__")
+    try:
+        summary = train_fn(config)
+    except KeyboardInterrupt as stop:
+        log.warning("%s: run the same command again to resume", stop)
+        sys.exit(130)
+    log.info(
+        "done: %d env steps, final success %.2f, steps to success 1.0: %s (summary in %s/summary.json)",
+        summary["env_steps"], summary["final_success_rate"] or 0.0,
+        summary["steps_to_success_1.0"], config.output_dir,
+    )
