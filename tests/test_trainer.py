@@ -218,6 +218,35 @@ def test_her_buffer_with_aim_reward_relabels_every_sampled_reward():
     assert (batch["desired_goal"] != 8.0).any()  # HER did relabel part of the batch
 
 
+def test_her_buffer_terminates_transitions_that_reach_their_relabelled_goal():
+    from tensordict import TensorDict
+
+    from torchrl_dicurl.trainers.builders import make_her_replay_buffer
+
+    # episodes of 10 steps along a line, never reaching their stored goal (100, 100)
+    n = 100
+    achieved = torch.stack([torch.arange(n, dtype=torch.float32), torch.zeros(n)], -1)
+    truncated = torch.zeros(n, 1, dtype=torch.bool)
+    truncated[9::10] = True
+    data = TensorDict({
+        "observation": torch.randn(n, 6), "achieved_goal": achieved - torch.tensor([1.0, 0.0]),
+        "desired_goal": torch.full((n, 2), 100.0),
+        "next": {"achieved_goal": achieved, "reward": torch.zeros(n, 1), "done": truncated.clone(),
+                 "terminated": torch.zeros(n, 1, dtype=torch.bool), "truncated": truncated},
+    }, [n])
+    for success_distance, expect_any in ((None, False), (0.5, True)):
+        rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=n, her_ratio=0.8,
+                                    success_distance=success_distance)
+        rb.extend(data)
+        batch = rb.sample(500)
+        reached = (batch["next", "achieved_goal"] - batch["desired_goal"]).norm(dim=-1, keepdim=True) <= 0.5
+        assert bool(batch["next", "terminated"].any()) == expect_any
+        if success_distance is not None:
+            assert reached.any() and not reached.all()
+            assert torch.equal(batch["next", "terminated"], reached)
+            assert torch.equal(batch["next", "done"], reached | batch["next", "truncated"])
+
+
 def test_her_buffer_keeps_sampling_once_its_storage_is_full():
     from tensordict import TensorDict
 

@@ -158,6 +158,7 @@ def make_sac_loss(
     gamma: float = 0.99,
     tau: float = 0.01,
     alpha_init: float = 0.3,
+    alpha_range: tuple[float, float] | None = (0.001, 0.5),
 ) -> tuple[SACLoss, SoftUpdate]:
     """TorchRL's SAC loss (twin critics, learned temperature, target entropy -|A|).
 
@@ -167,6 +168,9 @@ def make_sac_loss(
         gamma: discount factor.
         tau: soft target-update rate.
         alpha_init: initial temperature.
+        alpha_range: ``(min, max)`` the learned temperature is clamped to (authors:
+            0.001 and 0.5: unclamped, it can grow until the entropy bonus outweighs the
+            AIM reward and the policy stops committing to a route); ``None`` leaves it free.
 
     Returns:
         ``(loss, target_updater)``.
@@ -184,6 +188,8 @@ def make_sac_loss(
         num_qvalue_nets=2,
         loss_function="l2",
         alpha_init=alpha_init,
+        min_alpha=None if alpha_range is None else alpha_range[0],
+        max_alpha=None if alpha_range is None else alpha_range[1],
         target_entropy="auto",  # -prod(action shape) = -|A|
         delay_qvalue=True,
     )
@@ -192,19 +198,45 @@ def make_sac_loss(
 
 
 class _HERReplayBuffer(HERReplayBuffer):
-    """TorchRL's HER buffer, usable once its storage is full.
+    """TorchRL's HER buffer, usable once its storage is full, that can re-derive termination.
 
     TorchRL 0.14.1 keys its episode-end cache on ``(len, last write cursor, is_full)`` and
     compares keys with ``!=``; the cursor is a tensor, so once the storage is full (equal
     lengths) the comparison raises "Boolean value of Tensor ... is ambiguous". The same key
     with the cursor as a tuple compares as intended.
+
+    TorchRL relabels the goal and the reward but keeps the stored ``terminated``: a
+    transition relabelled with a goal it reaches would still bootstrap past it. Given
+    ``success_distance``, every sampled transition gets ``terminated = ||ag' - g|| <= d``
+    (for the rows HER left alone this is what the env stored, when the env ends episodes on
+    success at that distance) and ``done = terminated | truncated``.
     """
+
+    def __init__(self, *args: Any, success_distance: float | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.success_distance = success_distance
+
+    def _sample(self, batch_size: int) -> tuple[Any, dict]:
+        data, info = super()._sample(batch_size)
+        if self.success_distance is not None:
+            with data.unlock_():
+                _terminate_on_success(data, self.goal_key, self.success_distance)
+        return data, info
 
     def _storage_cache_key(self, storage) -> tuple:
         length, cursor, full = super()._storage_cache_key(storage)
         if torch.is_tensor(cursor):
             cursor = tuple(cursor.reshape(-1).tolist())
         return length, cursor, full
+
+
+def _terminate_on_success(data: TensorDictBase, goal_key, distance: float) -> None:
+    terminated = data.get(("next", "terminated"))
+    success = (data.get(("next", "achieved_goal")) - data.get(goal_key)).norm(dim=-1, keepdim=True) <= distance
+    success = success.reshape(terminated.shape)
+    truncated = data.get(("next", "truncated"), None)
+    data.set(("next", "terminated"), success)
+    data.set(("next", "done"), success if truncated is None else success | truncated)
 
 
 def make_ddpg_networks(
@@ -376,6 +408,7 @@ def make_her_replay_buffer(
     *,
     capacity: int = 1_000_000,
     her_ratio: float = 0.8,
+    success_distance: float | None = None,
 ) -> HERReplayBuffer:
     """TorchRL's HER buffer with the "future" strategy; rewards are recomputed on relabel.
 
@@ -388,6 +421,10 @@ def make_her_replay_buffer(
             ``AIMRewardTransform`` that gives every sampled transition the current AIM reward.
         capacity: number of transitions kept.
         her_ratio: fraction of each batch relabelled with a future achieved goal.
+        success_distance: for envs that end episodes on success (the mazes): sampled
+            transitions get ``terminated`` recomputed for their (relabelled) goal, so the
+            critic stops bootstrapping where a relabelled goal is reached (the authors'
+            ``consider_done_true_in_critic``). ``None`` keeps the stored flags (Fetch).
 
     Returns:
         The replay buffer.
@@ -402,8 +439,12 @@ def make_her_replay_buffer(
         reward.reward_fn if is_aim else reward,
         her_ratio=her_ratio,
         strategy="future",
+        # the goals reached *after* each step (the next achieved goals, as in the HER paper):
+        # TorchRL's default, the achieved goal before it, never offers the last one reached
+        achieved_goal_key=("next", "achieved_goal"),
         # no default batch size: SAC, AIM and the curriculum each sample their own
         storage=LazyTensorStorage(capacity),
+        success_distance=success_distance,
     )
     if is_aim:
         buffer.append_transform(reward)

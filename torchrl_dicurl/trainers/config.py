@@ -55,6 +55,8 @@ class DiCuRLConfig:
     gamma: float = 0.99
     tau: float = 0.01
     alpha_init: float = 0.3
+    alpha_min: float = 0.001  # the learned temperature is clamped to [alpha_min, alpha_max], as the authors
+    alpha_max: float = 0.5
     init_random_steps: int = 2_000
     frames_per_batch: int = 100
     updates_per_step: float = 1.0
@@ -98,6 +100,8 @@ class DiCuRLConfig:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.reward not in ("aim", "sparse"):
             raise ValueError(f"reward must be 'aim' or 'sparse', got {self.reward!r}")
+        if not 0 < self.alpha_min <= self.alpha_max:
+            raise ValueError(f"need 0 < alpha_min <= alpha_max, got {self.alpha_min} and {self.alpha_max}")
         _check_run_settings(self)
 
     @property

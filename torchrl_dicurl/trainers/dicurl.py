@@ -171,12 +171,14 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
     actor, qvalue = make_sac_networks(
         train_env, hidden_dim=cfg.hidden_dim, num_layers=cfg.num_layers, device=cfg.device, **scales
     )
-    sac_loss, target_updater = make_sac_loss(actor, qvalue, gamma=cfg.gamma, tau=cfg.tau, alpha_init=cfg.alpha_init)
+    sac_loss, target_updater = make_sac_loss(actor, qvalue, gamma=cfg.gamma, tau=cfg.tau, alpha_init=cfg.alpha_init,
+                                              alpha_range=(cfg.alpha_min, cfg.alpha_max))
 
     aim_loss = AIMLoss(AIMPotential(goal_dim, goal_scale=scales.get("goal_scale")), lambda_=cfg.resolved_aim_lambda,
                        reward_normalization=cfg.aim_reward_normalization)
     replay_buffer = make_her_replay_buffer(
-        _replay_reward(cfg, aim_loss), capacity=cfg.buffer_capacity, her_ratio=cfg.her_ratio
+        _replay_reward(cfg, aim_loss), capacity=cfg.buffer_capacity, her_ratio=cfg.her_ratio,
+        success_distance=SUCCESS_DISTANCE,
     )
 
     collector = Collector(
