@@ -216,6 +216,6 @@ def test_goal_scale_feeds_the_members_scaled_goals():
     plain = AIMPotential(GOAL_DIM)  # same member weights
     achieved, goal = torch.randn(16, 2) * 8, torch.tensor([0.0, 16.0])
     torch.testing.assert_close(scaled(achieved, goal), plain((achieved - loc) / scale, (goal - loc) / scale))
-    assert "goal_loc" in scaled.state_dict()
+    assert "goal_normalizer.loc" in scaled.state_dict()
     with pytest.raises(ValueError, match="positive"):
         AIMPotential(GOAL_DIM, goal_scale=(loc, torch.tensor([1.0, 0.0])))

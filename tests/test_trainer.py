@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from torchrl_dicurl.modules import NormalizedInputs
 from torchrl_dicurl.trainers import DiCuRLConfig, TrajectoryPool, build_run, steps_to_success, train
 from torchrl_dicurl.trainers.dicurl import resume_if_possible
 
@@ -327,12 +328,12 @@ def test_sac_and_aim_see_the_maze_box_scaled_to_unit_range(tmp_path):
     maze = run.train_env.base_env._env.unwrapped
     scaler = run.trainer.loss_module.qvalue_network.module
     corners = torch.as_tensor(np.stack([maze.goal_low, maze.goal_high]), dtype=torch.float32)
-    torch.testing.assert_close(scaler._scale(1, corners), torch.tensor([[-1.0, -1.0], [1.0, 1.0]]))
-    potential = run.aim_loss.potential
-    torch.testing.assert_close((corners - potential.goal_loc) / potential.goal_scale, torch.tensor([[-1.0, -1.0], [1.0, 1.0]]))
+    unit_corners = torch.tensor([[-1.0, -1.0], [1.0, 1.0]])
+    torch.testing.assert_close(scaler.normalizers[1](corners), unit_corners)
+    torch.testing.assert_close(run.aim_loss.potential.goal_normalizer(corners), unit_corners)
     unscaled = build_run(tiny_cfg(tmp_path, scale_inputs=False, output_dir=str(tmp_path / "raw")))
-    assert not hasattr(unscaled.trainer.loss_module.qvalue_network.module, "_scale")
-    assert unscaled.aim_loss.potential.goal_loc is None
+    assert not isinstance(unscaled.trainer.loss_module.qvalue_network.module, NormalizedInputs)
+    assert unscaled.aim_loss.potential.goal_normalizer is None
 
 
 def test_aim_trains_on_the_most_recent_transitions_only(tmp_path):

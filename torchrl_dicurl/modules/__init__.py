@@ -9,12 +9,13 @@ from torchrl_dicurl.modules.diffusion import (
     SinusoidalTimeEmbedding,
     vp_beta_schedule,
 )
-from torchrl_dicurl.modules.normalization import NormalizedInputs, RunningNormalizer
+from torchrl_dicurl.modules.normalization import FixedNormalizer, NormalizedInputs, RunningNormalizer
 
 __all__ = [
     "AIMPotential",
     "GoalDenoiser",
     "GoalDiffusion",
+    "FixedNormalizer",
     "NormalizedInputs",
     "RunningNormalizer",
     "SinusoidalTimeEmbedding",

@@ -14,6 +14,8 @@ import torch
 from torch import nn, Tensor
 from torchrl.modules import MLP
 
+from torchrl_dicurl.modules.normalization import FixedNormalizer
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["AIMPotential"]
@@ -58,11 +60,7 @@ class AIMPotential(nn.Module):
         if ensemble_size < 1:
             raise ValueError(f"ensemble_size must be >= 1, got {ensemble_size}.")
         self.goal_dim = goal_dim
-        loc, scale = (None, None) if goal_scale is None else (torch.as_tensor(x, dtype=torch.float32) for x in goal_scale)
-        if scale is not None and (scale <= 0).any():
-            raise ValueError(f"goal_scale's scale must be positive, got {scale.tolist()}.")
-        self.register_buffer("goal_loc", loc)
-        self.register_buffer("goal_scale", scale)
+        self.goal_normalizer = None if goal_scale is None else FixedNormalizer(*goal_scale)
         self.members = nn.ModuleList(
             MLP(
                 in_features=2 * goal_dim,
@@ -83,10 +81,10 @@ class AIMPotential(nn.Module):
                 f"achieved_goal {tuple(achieved_goal.shape)} and goal {tuple(goal.shape)} "
                 f"must both end in goal_dim={self.goal_dim}."
             )
+        if self.goal_normalizer is not None:
+            achieved_goal, goal = self.goal_normalizer(achieved_goal), self.goal_normalizer(goal)
         achieved_goal, goal = torch.broadcast_tensors(achieved_goal, goal)
         pair = torch.cat([achieved_goal, goal], dim=-1)
-        if self.goal_loc is not None:
-            pair = (pair - self.goal_loc.repeat(2)) / self.goal_scale.repeat(2)
         return torch.stack([member(pair) for member in self.members])
 
     def forward(self, achieved_goal: Tensor, goal: Tensor) -> Tensor:

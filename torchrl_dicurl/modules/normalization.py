@@ -1,9 +1,15 @@
-"""Running observation/goal normalisation for DDPG + HER (as in the HER paper's code).
+"""Input normalisation inside the networks, so the TensorDict keeps world coordinates.
 
-The networks see ``clip((x - mean) / std, -5, 5)`` while the TensorDict, the replay
-buffer, HER relabelling, the curriculum and the AIM potential keep raw coordinates. The
-statistics are updated from *collected* batches (a trainer hook calls
-:meth:`RunningNormalizer.update`), never from inside a forward pass.
+Two normalisers, one wrapper:
+
+* :class:`FixedNormalizer`: ``(x - loc) / scale`` with a known box (the mazes: the authors
+  map the maze extents to [-1, 1] for SAC and the AIM potential).
+* :class:`RunningNormalizer`: ``clip((x - mean) / std, -5, 5)`` with running statistics
+  (DDPG + HER on Fetch, as in the HER paper's code), updated from *collected* batches (a
+  trainer hook calls :meth:`RunningNormalizer.update`), never from inside a forward pass.
+* :class:`NormalizedInputs` applies one normaliser per input of a network.
+
+The replay buffer, HER relabelling and the curriculum all keep raw coordinates.
 """
 from __future__ import annotations
 
@@ -12,7 +18,32 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-__all__ = ["NormalizedInputs", "RunningNormalizer"]
+__all__ = ["FixedNormalizer", "NormalizedInputs", "RunningNormalizer"]
+
+
+class FixedNormalizer(nn.Module):
+    """``(x - loc) / scale`` with a fixed ``loc`` and ``scale`` (saved as buffers).
+
+    Args:
+        loc: the value mapped to 0, broadcast against the last dimension of the inputs.
+        scale: the (positive) distance mapped to 1.
+
+    Examples:
+        >>> norm = FixedNormalizer(torch.tensor([4.0, 8.0]), torch.tensor([6.0, 10.0]))
+        >>> norm(torch.tensor([[-2.0, 18.0]]))
+        tensor([[-1.,  1.]])
+    """
+
+    def __init__(self, loc: Tensor, scale: Tensor) -> None:
+        super().__init__()
+        loc, scale = (torch.as_tensor(x, dtype=torch.float32) for x in (loc, scale))
+        if (scale <= 0).any():
+            raise ValueError(f"scale must be positive, got {scale.tolist()}.")
+        self.register_buffer("loc", loc)
+        self.register_buffer("scale", scale)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return (x - self.loc) / self.scale
 
 
 class RunningNormalizer(nn.Module):
@@ -99,7 +130,8 @@ class NormalizedInputs(nn.Module):
 
     Args:
         net: the wrapped network (e.g. TorchRL's ``MLP``, which concatenates its inputs).
-        normalizers: one :class:`RunningNormalizer` (or ``None``) per leading input.
+        normalizers: one normaliser (:class:`RunningNormalizer`, :class:`FixedNormalizer`
+            or ``None`` to pass the input as is) per leading input.
 
     Examples:
         >>> norm = RunningNormalizer(1)
@@ -111,13 +143,13 @@ class NormalizedInputs(nn.Module):
         []
     """
 
-    def __init__(self, net: nn.Module, normalizers: Sequence[RunningNormalizer | None]) -> None:
+    def __init__(self, net: nn.Module, normalizers: Sequence[nn.Module | None]) -> None:
         super().__init__()
         self.net = net
         self._normalizers = [None if n is None else _Shared(n) for n in normalizers]
 
     @property
-    def normalizers(self) -> list[RunningNormalizer | None]:
+    def normalizers(self) -> list[nn.Module | None]:
         """The referenced normalisers."""
         return [None if n is None else n.module for n in self._normalizers]
 

@@ -31,51 +31,12 @@ from torchrl.objectives.value import TD0Estimator
 from torchrl.record.loggers import Logger, generate_exp_name, get_logger
 from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 
-from torchrl_dicurl.modules.normalization import NormalizedInputs, RunningNormalizer
+from torchrl_dicurl.modules.normalization import FixedNormalizer, NormalizedInputs, RunningNormalizer
 from torchrl_dicurl.trainers.hooks import DetachedOptimizationStepper
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 
 OBSERVATION_KEY = "observation"
 GOAL_KEY = "desired_goal"
-
-
-class ScaledInputs(nn.Module):
-    """Feeds ``(x_i - loc_i) / scale_i`` of each input to ``net`` (fixed, saved as buffers).
-
-    The networks then see inputs of order one while the TensorDict, the replay buffer, the
-    curriculum and the AIM potential all keep world coordinates (the authors normalise the
-    SAC inputs by the maze extents the same way).
-
-    Args:
-        net: the wrapped network, called with the scaled inputs.
-        scales: one ``(loc, scale)`` pair per input, or ``None`` for an input kept as is.
-
-    Examples:
-        >>> net = ScaledInputs(torch.nn.Identity(), [(torch.tensor([4.0]), torch.tensor([2.0]))])
-        >>> net(torch.tensor([[6.0]]))
-        tensor([[1.]])
-    """
-
-    def __init__(self, net: nn.Module, scales: Sequence[tuple[Tensor, Tensor] | None]) -> None:
-        super().__init__()
-        self.net = net
-        self.n_inputs = len(scales)
-        self.scaled = [pair is not None for pair in scales]
-        for i, pair in enumerate(scales):
-            if pair is not None:
-                loc, scale = (torch.as_tensor(x, dtype=torch.float32) for x in pair)
-                if (scale <= 0).any():
-                    raise ValueError(f"scales must be positive, got {scale.tolist()} for input {i}")
-                self.register_buffer(f"loc_{i}", loc)
-                self.register_buffer(f"scale_{i}", scale)
-
-    def forward(self, *inputs: Tensor) -> Tensor:
-        return self.net(*(self._scale(i, x) for i, x in enumerate(inputs)))
-
-    def _scale(self, i: int, x: Tensor) -> Tensor:
-        if i >= self.n_inputs or not self.scaled[i]:
-            return x  # e.g. the action fed to the Q network
-        return (x - getattr(self, f"loc_{i}")) / getattr(self, f"scale_{i}")
 
 
 def make_sac_networks(
@@ -98,7 +59,8 @@ def make_sac_networks(
         hidden_dim: width of each hidden layer (authors: 512).
         num_layers: number of hidden layers (authors: 3).
         observation_scale: optional ``(loc, scale)`` the networks apply to the observation
-            (see :class:`ScaledInputs`); ``None`` feeds it unscaled.
+            (a :class:`~torchrl_dicurl.modules.FixedNormalizer` in
+            :class:`~torchrl_dicurl.modules.NormalizedInputs`); ``None`` feeds it unscaled.
         goal_scale: the same for the goal.
         device: where the networks live.
 
@@ -116,11 +78,12 @@ def make_sac_networks(
     action_spec = env.full_action_spec[env.action_key]
     action_dim = action_spec.shape[-1]
     cells = [hidden_dim] * num_layers
-    scales = [observation_scale, goal_scale]
+    normalizers = [None if pair is None else FixedNormalizer(*pair).to(device)
+                   for pair in (observation_scale, goal_scale)]
 
     def mlp(out_features: int) -> nn.Module:
         net = MLP(out_features=out_features, num_cells=cells, activation_class=nn.ReLU, device=device)
-        return ScaledInputs(net, scales).to(device) if any(scales) else net
+        return NormalizedInputs(net, normalizers) if any(n is not None for n in normalizers) else net
 
     # MLP concatenates its inputs; nn.Sequential would not, hence two modules
     actor_net = TensorDictSequential(
