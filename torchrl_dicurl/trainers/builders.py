@@ -39,6 +39,14 @@ OBSERVATION_KEY = "observation"
 GOAL_KEY = "desired_goal"
 
 
+def _mlp(out_features: int, hidden_dim: int, num_layers: int, normalizers: list[nn.Module | None],
+         device: torch.device | str) -> nn.Module:
+    """A ReLU MLP (lazy input size), behind the input normalisers when there are any."""
+    net = MLP(out_features=out_features, num_cells=[hidden_dim] * num_layers, activation_class=nn.ReLU,
+              device=device)
+    return NormalizedInputs(net, normalizers) if any(n is not None for n in normalizers) else net
+
+
 def make_sac_networks(
     env: EnvBase,
     *,
@@ -77,13 +85,11 @@ def make_sac_networks(
     """
     action_spec = env.full_action_spec[env.action_key]
     action_dim = action_spec.shape[-1]
-    cells = [hidden_dim] * num_layers
     normalizers = [None if pair is None else FixedNormalizer(*pair).to(device)
                    for pair in (observation_scale, goal_scale)]
 
     def mlp(out_features: int) -> nn.Module:
-        net = MLP(out_features=out_features, num_cells=cells, activation_class=nn.ReLU, device=device)
-        return NormalizedInputs(net, normalizers) if any(n is not None for n in normalizers) else net
+        return _mlp(out_features, hidden_dim, num_layers, normalizers, device)
 
     # MLP concatenates its inputs; nn.Sequential would not, hence two modules
     actor_net = TensorDictSequential(
@@ -245,9 +251,7 @@ def make_ddpg_networks(
     normalizers = [observation_normalizer, goal_normalizer]
 
     def mlp(out_features: int) -> nn.Module:
-        net = MLP(out_features=out_features, num_cells=[hidden_dim] * num_layers,
-                  activation_class=nn.ReLU, device=device)
-        return NormalizedInputs(net, normalizers) if any(n is not None for n in normalizers) else net
+        return _mlp(out_features, hidden_dim, num_layers, normalizers, device)
 
     actor = TensorDictSequential(
         TensorDictModule(mlp(action_spec.shape[-1]), in_keys=[OBSERVATION_KEY, GOAL_KEY], out_keys=["param"]),
