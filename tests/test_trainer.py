@@ -248,6 +248,35 @@ def test_her_buffer_terminates_transitions_that_reach_their_relabelled_goal():
             assert torch.equal(batch["next", "done"], reached | batch["next", "truncated"])
 
 
+def test_her_strategy_episode_also_relabels_with_goals_reached_before_the_step(tmp_path):
+    from tensordict import TensorDict
+
+    from torchrl_dicurl.trainers.builders import make_her_replay_buffer
+
+    n = 100  # episodes of 10 steps along the x axis: a goal behind a step has a smaller x
+    x = torch.arange(n, dtype=torch.float32)
+    done = torch.zeros(n, 1, dtype=torch.bool)
+    done[9::10] = True
+    data = TensorDict({
+        "observation": torch.randn(n, 6), "achieved_goal": torch.stack([x - 1, torch.zeros(n)], -1),
+        "desired_goal": torch.full((n, 2), 1000.0),
+        "next": {"achieved_goal": torch.stack([x, torch.zeros(n)], -1), "reward": torch.zeros(n, 1),
+                 "done": done, "terminated": done},
+    }, [n])
+    behind = {}
+    for strategy in ("future", "episode"):
+        rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=n, her_ratio=1.0, strategy=strategy)
+        rb.extend(data)
+        batch = rb.sample(400)
+        behind[strategy] = (batch["desired_goal"][:, 0] < batch["next", "achieved_goal"][:, 0]).float().mean()
+    assert behind["future"] == 0 and behind["episode"] > 0.2
+    run = build_run(tiny_cfg(tmp_path, aim_her_strategy="episode"))
+    assert run.trainer._modules["aim"].replay_buffer.strategy.value == "episode"
+    assert run.trainer._modules["replay_buffer"].replay_buffer.strategy.value == "future"  # SAC's keeps HER's
+    with pytest.raises(ValueError, match="aim_her_strategy"):
+        DiCuRLConfig(aim_her_strategy="past")
+
+
 def test_her_buffer_keeps_sampling_once_its_storage_is_full():
     from tensordict import TensorDict
 

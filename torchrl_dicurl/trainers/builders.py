@@ -376,8 +376,9 @@ def make_her_replay_buffer(
     capacity: int = 1_000_000,
     her_ratio: float = 0.8,
     success_distance: float | None = None,
+    strategy: str = "future",
 ) -> HERReplayBuffer:
-    """TorchRL's HER buffer with the "future" strategy; rewards are recomputed on relabel.
+    """TorchRL's HER buffer (by default the "future" strategy); rewards are recomputed on relabel.
 
     TorchRL applies buffer transforms before HER relabels, so an AIM reward needs both
     places: given an :class:`~torchrl_dicurl.transforms.AIMRewardTransform`, this uses its
@@ -392,6 +393,8 @@ def make_her_replay_buffer(
             transitions get ``terminated`` recomputed for their (relabelled) goal, so the
             critic stops bootstrapping where a relabelled goal is reached (the authors'
             ``consider_done_true_in_critic``). ``None`` keeps the stored flags (Fetch).
+        strategy: where relabelled goals come from: ``"future"`` (later in the episode, as
+            HER), ``"episode"`` (anywhere in it), ``"final"`` or ``"random"``.
 
     Returns:
         The replay buffer.
@@ -405,7 +408,7 @@ def make_her_replay_buffer(
     buffer = _HERReplayBuffer(
         reward.reward_fn if is_aim else reward,
         her_ratio=her_ratio,
-        strategy="future",
+        strategy=strategy,
         # the goals reached *after* each step (the next achieved goals, as in the HER paper):
         # TorchRL's default, the achieved goal before it, never offers the last one reached
         achieved_goal_key=("next", "achieved_goal"),

@@ -71,6 +71,7 @@ class DiCuRLConfig:
     aim_lr: float = 1e-4
     aim_lambda: float | None = None  # None: 25, or 50 on PointSpiralMaze
     aim_reward_normalization: str = "max"  # max (authors, rewards <= 0) | mean
+    aim_her_strategy: str = "future"  # where the AIM's relabelled goals come from: future | episode
     aim_buffer_capacity: int | None = None  # recent transitions the AIM trains on; None: 10k (20k Spiral); 0: SAC's buffer
 
     # goal diffusion (Eq. 5-11) and selection (Eq. 12)
@@ -100,6 +101,8 @@ class DiCuRLConfig:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.reward not in ("aim", "sparse"):
             raise ValueError(f"reward must be 'aim' or 'sparse', got {self.reward!r}")
+        if self.aim_her_strategy not in ("future", "episode", "final", "random"):
+            raise ValueError(f"aim_her_strategy must be future, episode, final or random, got {self.aim_her_strategy!r}")
         if not 0 < self.alpha_min <= self.alpha_max:
             raise ValueError(f"need 0 < alpha_min <= alpha_max, got {self.alpha_min} and {self.alpha_max}")
         _check_run_settings(self)

@@ -102,7 +102,8 @@ def _recent_buffer(cfg: DiCuRLConfig, capacity: int):
     def stored_reward(td):
         return td["next", "reward"]
 
-    return make_her_replay_buffer(stored_reward, capacity=capacity, her_ratio=cfg.her_ratio)
+    return make_her_replay_buffer(stored_reward, capacity=capacity, her_ratio=cfg.her_ratio,
+                                  strategy=cfg.aim_her_strategy)
 
 
 def _env_kwargs(cfg: DiCuRLConfig) -> dict[str, Any]:
