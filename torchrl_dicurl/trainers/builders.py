@@ -189,7 +189,7 @@ class _HERReplayBuffer(HERReplayBuffer):
         data, info = super()._sample(batch_size)
         if self.success_distance is not None:
             with data.unlock_():
-                _terminate_on_success(data, self.goal_key, self.success_distance)
+                _terminate_on_success(data, self.achieved_goal_key, self.goal_key, self.success_distance)
         return data, info
 
     def _storage_cache_key(self, storage) -> tuple:
@@ -199,9 +199,9 @@ class _HERReplayBuffer(HERReplayBuffer):
         return length, cursor, full
 
 
-def _terminate_on_success(data: TensorDictBase, goal_key, distance: float) -> None:
+def _terminate_on_success(data: TensorDictBase, achieved_key, goal_key, distance: float) -> None:
     terminated = data.get(("next", "terminated"))
-    success = (data.get(("next", "achieved_goal")) - data.get(goal_key)).norm(dim=-1, keepdim=True) <= distance
+    success = (data.get(achieved_key) - data.get(goal_key)).norm(dim=-1, keepdim=True) <= distance
     success = success.reshape(terminated.shape)
     truncated = data.get(("next", "truncated"), None)
     data.set(("next", "terminated"), success)
