@@ -154,3 +154,23 @@ def test_not_a_run_dir_gives_a_clear_error(tmp_path, capsys, make):
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "plots").exists()
+
+
+def test_success_band_holds_a_run_that_stopped_at_success_and_cuts_at_an_unfinished_one(tmp_path):
+    from torchrl_dicurl.viz import success_band
+
+    def run(name, rows):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "metrics.csv").write_text("env_steps,success_rate\n" + "".join(f"{s},{r}\n" for s, r in rows))
+        return d
+
+    solved = run("solved", [(1000, 0.0), (2000, 1.0)])  # ended by stop_at_success
+    longer = run("longer", [(1000, 0.0), (2000, 0.0), (3000, 0.5), (4000, 0.5)])
+    steps, mean, _ = success_band([solved, longer])
+    assert steps.tolist() == [1000, 2000, 3000, 4000]
+    assert mean.tolist() == [0.0, 0.5, 0.75, 0.75]  # the solved run counts as 1.0 after 2000
+    short = run("short", [(1000, 0.0), (2000, 0.2), (3000, 0.4)])  # unfinished: it cuts the curve
+    steps, mean, _ = success_band([solved, longer, short])
+    assert steps.tolist() == [1000, 2000, 3000]
+    assert np.allclose(mean, [0.0, 0.4, 0.6333333])

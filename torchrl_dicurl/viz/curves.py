@@ -34,8 +34,10 @@ def load_metrics(run_dir: str | Path) -> dict[str, np.ndarray]:
 def success_band(run_dirs: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean and standard deviation of the success rate across runs, at shared eval steps.
 
-    Only the evaluation steps present in every run are kept, so every point averages the
-    same seeds at the same step (runs may differ in length or evaluation period).
+    Every point averages the same seeds at the same step (runs may differ in length or
+    evaluation period): only the evaluation steps present in every run are kept, except
+    that a run whose last evaluation reached success 1.0 (one ended by ``stop_at_success``)
+    counts as solved from then on, so it does not cut the others' curves short.
 
     Returns:
         ``(env_steps, mean, std)``.
@@ -44,11 +46,19 @@ def success_band(run_dirs: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray
         >>> steps, mean, std = success_band(["run_seed0", "run_seed1"])  # doctest: +SKIP
     """
     runs = [load_metrics(d) for d in run_dirs]
-    steps = runs[0]["env_steps"]
-    for run in runs[1:]:
-        steps = np.intersect1d(steps, run["env_steps"])
-    rates = np.stack([r["success_rate"][np.isin(r["env_steps"], steps)] for r in runs])
+    solved = [r["success_rate"][-1] >= 1.0 for r in runs]
+    steps = np.unique(np.concatenate([r["env_steps"] for r in runs]))
+    for run, is_solved in zip(runs, solved):
+        beyond = steps > run["env_steps"][-1] if is_solved else np.zeros_like(steps, dtype=bool)
+        steps = steps[np.isin(steps, run["env_steps"]) | beyond]
+    rates = np.stack([_success_at(run, steps) for run in runs])
     return steps, rates.mean(axis=0), rates.std(axis=0)
+
+
+def _success_at(run: dict[str, np.ndarray], steps: np.ndarray) -> np.ndarray:
+    """The run's success rate at ``steps``, held at its last value past its end."""
+    index = np.searchsorted(run["env_steps"], steps).clip(max=len(run["env_steps"]) - 1)
+    return run["success_rate"][index]
 
 
 def plot_success_curves(
