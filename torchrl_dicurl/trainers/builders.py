@@ -34,6 +34,7 @@ from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 from torchrl_dicurl.modules.normalization import FixedNormalizer, NormalizedInputs, RunningNormalizer
 from torchrl_dicurl.trainers.hooks import DetachedOptimizationStepper
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
+from torchrl_dicurl.transforms.curriculum import goal_reached
 
 OBSERVATION_KEY = "observation"
 GOAL_KEY = "desired_goal"
@@ -201,8 +202,7 @@ class _HERReplayBuffer(HERReplayBuffer):
 
 def _terminate_on_success(data: TensorDictBase, achieved_key, goal_key, distance: float) -> None:
     terminated = data.get(("next", "terminated"))
-    success = (data.get(achieved_key) - data.get(goal_key)).norm(dim=-1, keepdim=True) <= distance
-    success = success.reshape(terminated.shape)
+    success = goal_reached(data.get(achieved_key), data.get(goal_key), distance).reshape(terminated.shape)
     truncated = data.get(("next", "truncated"), None)
     data.set(("next", "terminated"), success)
     data.set(("next", "done"), success if truncated is None else success | truncated)

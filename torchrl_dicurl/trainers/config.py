@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from torchrl.data.replay_buffers.her import HindsightStrategy
+
 METHODS = ("dicurl", "dicurl_st", "sac", "sac_random_start")
 """Training variants: DiCuRL, its s_T strategy (Supp. B), plain SAC from the fixed start,
 plain SAC from a random feasible start (Fig. 5). The ablations of Fig. 4 are
@@ -101,8 +103,9 @@ class DiCuRLConfig:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.reward not in ("aim", "sparse"):
             raise ValueError(f"reward must be 'aim' or 'sparse', got {self.reward!r}")
-        if self.aim_her_strategy not in ("future", "episode", "final", "random"):
-            raise ValueError(f"aim_her_strategy must be future, episode, final or random, got {self.aim_her_strategy!r}")
+        strategies = [strategy.value for strategy in HindsightStrategy]
+        if self.aim_her_strategy not in strategies:
+            raise ValueError(f"aim_her_strategy must be one of {strategies}, got {self.aim_her_strategy!r}")
         if not 0 < self.alpha_min <= self.alpha_max:
             raise ValueError(f"need 0 < alpha_min <= alpha_max, got {self.alpha_min} and {self.alpha_max}")
         _check_run_settings(self)

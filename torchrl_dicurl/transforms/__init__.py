@@ -2,6 +2,6 @@
 from __future__ import annotations
 
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
-from torchrl_dicurl.transforms.curriculum import CurriculumGoalTransform, sparse_goal_reward
+from torchrl_dicurl.transforms.curriculum import CurriculumGoalTransform, goal_reached, sparse_goal_reward
 
-__all__ = ["AIMRewardTransform", "CurriculumGoalTransform", "sparse_goal_reward"]
+__all__ = ["AIMRewardTransform", "CurriculumGoalTransform", "goal_reached", "sparse_goal_reward"]

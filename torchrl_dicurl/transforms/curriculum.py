@@ -28,6 +28,18 @@ logger = logging.getLogger(__name__)
 RewardFn = Callable[[Tensor, Tensor], Tensor]
 
 
+def goal_reached(achieved_goal: Tensor, goal: Tensor, threshold: float = 0.5) -> Tensor:
+    """``(..., 1)`` bool: the achieved goal lies within ``threshold`` of the goal.
+
+    Examples:
+        >>> import torch
+        >>> goal_reached(torch.tensor([[0.3, 0.0], [3.0, 0.0]]), torch.zeros(2, 2))
+        tensor([[ True],
+                [False]])
+    """
+    return (achieved_goal - goal).norm(dim=-1, keepdim=True) <= threshold
+
+
 def sparse_goal_reward(achieved_goal: Tensor, desired_goal: Tensor, threshold: float = 0.5) -> Tensor:
     """The mazes' sparse reward ``-(||ag - g|| > threshold)``: 0 on success, -1 otherwise.
 
@@ -45,10 +57,10 @@ def sparse_goal_reward(achieved_goal: Tensor, desired_goal: Tensor, threshold: f
         tensor([[ 0.],
                 [-1.]])
     """
-    distance = (achieved_goal - desired_goal).norm(dim=-1, keepdim=True)
+    reached = goal_reached(achieved_goal, desired_goal, threshold)
     # where() rather than -(d > t) so that success reads 0., not -0.
-    failed = torch.ones_like(distance).neg()
-    return torch.where(distance > threshold, failed, torch.zeros_like(distance))
+    zeros = torch.zeros(reached.shape, dtype=achieved_goal.dtype, device=achieved_goal.device)
+    return torch.where(reached, zeros, zeros - 1)
 
 
 class CurriculumGoalTransform(Transform):
@@ -321,7 +333,7 @@ class CurriculumGoalTransform(Transform):
 
     def _success(self, achieved: Tensor, goal: Tensor) -> Tensor:
         """``(*batch, 1)`` bool: achieved goal within ``distance_threshold`` of ``goal``."""
-        return (achieved - goal).norm(dim=-1, keepdim=True) <= self.distance_threshold
+        return goal_reached(achieved, goal, self.distance_threshold)
 
     def _write_reward(self, next_tensordict: TensorDictBase, achieved: Tensor, goal: Tensor) -> None:
         env_reward = _require(next_tensordict, self._keys.reward, "next")
