@@ -180,6 +180,11 @@ class _HERReplayBuffer(HERReplayBuffer):
     ``success_distance``, every sampled transition gets ``terminated = ||ag' - g|| <= d``
     (for the rows HER left alone this is what the env stored, when the env ends episodes on
     success at that distance) and ``done = terminated | truncated``.
+
+    Every sampled transition is about the goal its action was taken for, the root goal, so
+    ``("next", goal)`` is set to it: the two differ where a
+    :class:`~torchrl_dicurl.transforms.ResidualGoalTransform` handed out the next goal,
+    and the critic's target must value the next state for the goal pursued.
     """
 
     def __init__(self, *args: Any, success_distance: float | None = None, **kwargs: Any) -> None:
@@ -188,8 +193,11 @@ class _HERReplayBuffer(HERReplayBuffer):
 
     def _sample(self, batch_size: int) -> tuple[Any, dict]:
         data, info = super()._sample(batch_size)
-        if self.success_distance is not None:
-            with data.unlock_():
+        with data.unlock_():
+            next_goal_key = self._next_key(self.goal_key)
+            if next_goal_key in data.keys(True, True):
+                data.set(next_goal_key, data.get(self.goal_key).clone())
+            if self.success_distance is not None:
                 _terminate_on_success(data, self.achieved_goal_key, self.goal_key, self.success_distance)
         return data, info
 

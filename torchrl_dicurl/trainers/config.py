@@ -91,6 +91,13 @@ class DiCuRLConfig:
     xi_q: float = 10.0
     xi_r: float = 1.0
 
+    # residual goals (the authors' code, from OUTPACE; not in the paper): a reached training goal
+    # is replaced by one within +-residual_goal_noise of where the agent stands, redrawn every
+    # residual_goal_every steps, and the episode runs to its time limit
+    residual_goals: bool = True
+    residual_goal_noise: float = 2.5
+    residual_goal_every: int = 10
+
     # evaluation (10 deterministic episodes on the true desired goal every 1000 steps)
     eval_every_steps: int = 1_000
     eval_episodes: int = 10

@@ -47,6 +47,7 @@ from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHoo
 from torchrl_dicurl.trainers.trajectories import TrajectoryPool
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 from torchrl_dicurl.transforms.curriculum import CurriculumGoalTransform, sparse_goal_reward
+from torchrl_dicurl.transforms.residual import ResidualGoalTransform
 
 logger = logging.getLogger(__name__)
 
@@ -110,7 +111,25 @@ def _env_kwargs(cfg: DiCuRLConfig) -> dict[str, Any]:
     kwargs = dict(cfg.env_kwargs)
     if cfg.method == "sac_random_start":
         kwargs["random_start"] = True
+    if cfg.residual_goals:
+        kwargs["terminate_on_success"] = False  # the episode goes on past any goal
     return kwargs
+
+
+def _residual_goals(cfg: DiCuRLConfig, proposer: GoalProposer, diffusion: GoalDiffusion, maze: Any) -> ResidualGoalTransform:
+    """Residual goals around the diffusion model's goal for the current state once the
+    curriculum has been refreshed (the authors switch after 2,048 steps), around the
+    achieved goal before that and for the methods without a curriculum."""
+
+    def diffusion_centre(next_td):
+        if int(proposer.pool_size) == 0:
+            return next_td["achieved_goal"]
+        return diffusion.sample(next_td["observation"])
+
+    return ResidualGoalTransform(
+        maze.goal_low, maze.goal_high, noise=cfg.residual_goal_noise, every=cfg.residual_goal_every,
+        centre_fn=diffusion_centre if cfg.uses_curriculum else None,
+    )
 
 
 def _replay_reward(cfg: DiCuRLConfig, aim_loss: AIMLoss):
@@ -164,8 +183,12 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
         goal_high=maze.goal_high,
     )
     proposer = _make_proposer(cfg, diffusion, maze)
-    curriculum = CurriculumGoalTransform(proposer, distance_threshold=SUCCESS_DISTANCE)
+    curriculum = CurriculumGoalTransform(
+        proposer, distance_threshold=SUCCESS_DISTANCE, terminate_on_success=not cfg.residual_goals
+    )
     train_env = base_env.append_transform(curriculum)
+    if cfg.residual_goals:
+        train_env.append_transform(_residual_goals(cfg, proposer, diffusion, maze))
     eval_env = make_env(cfg.env, seed=cfg.seed + 10_000, device=cfg.device, **cfg.env_kwargs)
 
     scales = _input_scales(maze, state_dim) if cfg.scale_inputs else {}

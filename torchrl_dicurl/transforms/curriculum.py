@@ -383,12 +383,7 @@ class CurriculumGoalTransform(Transform):
     def transform_input_spec(self, input_spec: Composite) -> Composite:
         """Registers ``desired_goal`` as state, so batched envs pass ``g_c`` to each step."""
         goal_spec = _require_spec(self.parent.full_observation_spec, self._keys.desired_goal)
-        state_spec = input_spec.get("full_state_spec", None)
-        if state_spec is None:
-            state_spec = Composite(shape=input_spec.shape, device=input_spec.device)
-        state_spec[self._keys.desired_goal] = goal_spec.clone()
-        input_spec["full_state_spec"] = state_spec
-        return input_spec
+        return add_state_specs(input_spec, {self._keys.desired_goal: goal_spec})
 
     # ------------------------------------------------------------------ offline use
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -404,6 +399,21 @@ class CurriculumGoalTransform(Transform):
             f"distance_threshold={self.distance_threshold}, "
             f"terminate_on_success={self.terminate_on_success}"
         )
+
+
+def add_state_specs(input_spec: Composite, specs: dict[NestedKey, TensorSpec]) -> Composite:
+    """Adds copies of ``specs`` to the env's state spec (created if absent).
+
+    Entries of the state spec are sent with each step, so observations a transform reads
+    back at the next step reach the workers of batched envs.
+    """
+    state_spec = input_spec.get("full_state_spec", None)
+    if state_spec is None:
+        state_spec = Composite(shape=input_spec.shape, device=input_spec.device)
+    for key, spec in specs.items():
+        state_spec[key] = spec.clone()
+    input_spec["full_state_spec"] = state_spec
+    return input_spec
 
 
 def _require(tensordict: TensorDictBase, key: NestedKey, where: str) -> Tensor:
