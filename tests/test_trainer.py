@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 import torch
 
+from torchrl_dicurl.envs import gym_unwrapped
 from torchrl_dicurl.modules import NormalizedInputs
 from torchrl_dicurl.trainers import DiCuRLConfig, TrajectoryPool, build_run, steps_to_success, train
 from torchrl_dicurl.trainers.dicurl import resume_if_possible
+from torchrl_dicurl.transforms import ResidualGoalTransform
 
 TINY = dict(
     hidden_dim=32,
@@ -376,3 +378,19 @@ def test_aim_trains_on_the_most_recent_transitions_only(tmp_path):
     assert torch.equal(torch.sort(stored.reshape(-1)).values, torch.sort(recent.reshape(-1)).values)
     shared = build_run(tiny_cfg(tmp_path, aim_buffer_capacity=0, output_dir=str(tmp_path / "shared")))
     assert shared.trainer._modules["aim"].replay_buffer is shared.trainer._modules["replay_buffer"].replay_buffer
+
+
+def test_training_episodes_run_to_the_time_limit_with_residual_goals(tmp_path):
+    run = build_run(tiny_cfg(tmp_path, total_steps=400))
+    run.trainer.train()
+    stored = run.trainer._modules["replay_buffer"].replay_buffer[:]
+    assert not stored["next", "terminated"].any()  # reaching a goal no longer ends the episode
+    ends = stored["next", "done"].squeeze(-1).nonzero().squeeze(-1)
+    horizon = gym_unwrapped(run.eval_env).maze.horizon
+    assert len(ends) >= 3 and (ends.diff() == horizon).all()
+
+
+def test_without_residual_goals_training_episodes_end_at_the_curriculum_goal(tmp_path):
+    run = build_run(tiny_cfg(tmp_path, residual_goals=False))
+    assert run.curriculum.terminate_on_success
+    assert not any(isinstance(t, ResidualGoalTransform) for t in run.train_env.transform)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from torchrl_dicurl.envs import make_env
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
-from torchrl_dicurl.transforms import AIMRewardTransform, CurriculumGoalTransform
+from torchrl_dicurl.transforms import AIMRewardTransform, CurriculumGoalTransform, ResidualGoalTransform
 
 __version__ = "0.1.0"
 
@@ -16,5 +16,6 @@ __all__ = [
     "AIMRewardTransform",
     "CurriculumGoalTransform",
     "DiffusionGoalLoss",
+    "ResidualGoalTransform",
     "make_env",
 ]
