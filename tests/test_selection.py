@@ -193,3 +193,16 @@ def test_selection_keeps_dtype_and_float32_input():
     res = select_curriculum_goals(candidates.float(), desired.float())
     assert res.goals.dtype == torch.float32
     assert res.candidate_index.dtype == torch.long
+
+
+def test_pick_last_takes_the_goal_generated_from_each_matched_trajectorys_last_state():
+    torch.manual_seed(0)
+    candidates = torch.randn(6, 10, 2)
+    desired = torch.tensor([[0.0, 8.0]]).expand(4, 2)
+    last = select_curriculum_goals(candidates, desired, pick="last")
+    torch.testing.assert_close(last.goals, candidates[last.candidate_index, -1])
+    nearest = select_curriculum_goals(candidates, desired, pick="nearest")
+    distance = (candidates[nearest.candidate_index] - desired[:1]).norm(dim=-1).min(dim=1).values
+    torch.testing.assert_close((nearest.goals - desired).norm(dim=-1), distance)
+    with pytest.raises(ValueError, match="pick"):
+        select_curriculum_goals(candidates, desired, pick="first")

@@ -394,3 +394,14 @@ def test_without_residual_goals_training_episodes_end_at_the_curriculum_goal(tmp
     run = build_run(tiny_cfg(tmp_path, residual_goals=False))
     assert run.curriculum.terminate_on_success
     assert not any(isinstance(t, ResidualGoalTransform) for t in run.train_env.transform)
+
+
+@pytest.mark.parametrize("choice, key", [("pursued", "desired_goal"), ("task", "task_goal")])
+def test_curriculum_aim_goal_chooses_the_goal_of_the_aim_term(tmp_path, choice, key):
+    run = build_run(tiny_cfg(tmp_path, curriculum_aim_goal=choice))
+    assert run.trainer._modules["curriculum"].loss.tensor_keys.task_goal == key
+
+
+def test_unknown_curriculum_aim_goal_raises(tmp_path):
+    with pytest.raises(ValueError, match="curriculum_aim_goal"):
+        tiny_cfg(tmp_path, curriculum_aim_goal="final")

@@ -27,6 +27,7 @@ import torch
 from torch import nn, Tensor
 
 from torchrl_dicurl.curriculum.selection import (
+    PICKS,
     CostFn,
     SelectionResult,
     hgg_cost,
@@ -238,6 +239,9 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         cost: edge cost of the selection, ``"spread"`` (Eq. 12), ``"distance"`` or a
             callable; see :func:`~torchrl_dicurl.curriculum.select_curriculum_goals`.
         solver: ``"auto"``, ``"assignment"`` or ``"networkx"``.
+        pick: which goal of a matched trajectory's set enters the pool, ``"nearest"`` to
+            its desired goal or ``"last"`` (from its last state, the authors' code).
+            Defaults to ``"nearest"``.
         capacity: most goals the pool holds (at least the number of desired goals ``K``).
             Defaults to 1024.
 
@@ -268,13 +272,17 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         noise_std: float = 0.5,
         cost: str | CostFn = "spread",
         solver: str = "auto",
+        pick: str = "nearest",
         capacity: int = 1024,
     ) -> None:
         super().__init__(
             diffusion, goal_low=goal_low, goal_high=goal_high, noise_std=noise_std, capacity=capacity
         )
+        if pick not in PICKS:
+            raise ValueError(f"pick must be one of {PICKS}, got {pick!r}.")
         self.cost = cost
         self.solver = solver
+        self.pick = pick
 
     def refresh(self, trajectory_states: Tensor, desired_goals: Tensor) -> SelectionResult:
         """Samples goal sets from trajectory states and refills the pool by selection (Eq. 12).
@@ -296,7 +304,7 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         candidate_goals = self._clip(self.diffusion.sample(trajectory_states, keep_graph=False))
         desired_goals = desired_goals.to(candidate_goals)
         selection = select_curriculum_goals(
-            candidate_goals, desired_goals, cost=self.cost, solver=self.solver
+            candidate_goals, desired_goals, cost=self.cost, solver=self.solver, pick=self.pick
         )
         self.set_pool(selection.goals)
         return selection

@@ -311,6 +311,10 @@ def hgg_cost(
 
 _COSTS: dict[str, CostFn] = {"spread": spread_cost, "distance": distance_cost}
 
+PICKS = ("nearest", "last")
+"""Which goal of a matched candidate set becomes a curriculum goal; see
+:func:`select_curriculum_goals`."""
+
 
 def select_curriculum_goals(
     candidate_goals: Tensor,
@@ -318,12 +322,17 @@ def select_curriculum_goals(
     *,
     cost: str | CostFn = "spread",
     solver: str = "auto",
+    pick: str = "nearest",
 ) -> SelectionResult:
     """Select curriculum goals from generated candidate sets (paper Eq. 12).
 
     Builds the ``(M, K)`` edge costs between candidate sets and desired goals, solves the
     min-cost max-flow with :func:`min_cost_matching`, and returns, for each matched pair
-    ``(i, j)``, the goal of candidate set ``i`` nearest to desired goal ``j``.
+    ``(i, j)``, one goal of candidate set ``i``: with ``pick="nearest"`` the one nearest to
+    desired goal ``j``; with ``pick="last"`` the last one, generated from the trajectory's
+    last state (the authors' code). Nearest-to-the-goal in straight line pulls the
+    curriculum against walls that separate it from the goal; the last goal follows where
+    trajectories end.
 
     With fewer candidate sets than desired goals (``M < K``) every candidate set is
     matched and ``M`` goals are returned; otherwise ``K``.
@@ -336,6 +345,7 @@ def select_curriculum_goals(
             ``min_t ||g_it - g_j||``), or a callable
             ``(candidate_goals, desired_goals) -> (M, K)`` returning finite costs.
         solver: see :func:`min_cost_matching`.
+        pick: ``"nearest"`` or ``"last"`` (see above).
 
     Returns:
         A :class:`SelectionResult`; ``goals`` has the dtype and device of
@@ -358,12 +368,17 @@ def select_curriculum_goals(
         >>> bool((res.goals - desired).norm(dim=-1).max() <= 10.0)
         True
     """
+    if pick not in PICKS:
+        raise ValueError(f"pick must be one of {PICKS}, got {pick!r}.")
     _check_goal_sets(candidate_goals, desired_goals)
     costs = _edge_costs(candidate_goals, desired_goals, cost)
     match = min_cost_matching(costs, solver=solver)
     device = candidate_goals.device
     rows, cols = match.rows.to(device), match.cols.to(device)
-    goals = _nearest_goals(candidate_goals[rows], desired_goals[cols])
+    if pick == "last":
+        goals = candidate_goals[rows, -1]
+    else:
+        goals = _nearest_goals(candidate_goals[rows], desired_goals[cols])
     logger.debug("selected %d curriculum goals, total cost %.4f", len(rows), match.total_cost)
     return SelectionResult(goals, rows, cols, match.total_cost)
 

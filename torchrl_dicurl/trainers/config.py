@@ -18,6 +18,10 @@ plain SAC from a random feasible start (Fig. 5). The ablations of Fig. 4 are
 ``method=dicurl xi_q=0`` (no Q) and ``method=dicurl xi_r=0`` (no AIM)."""
 
 
+CURRICULUM_AIM_GOALS = {"pursued": "desired_goal", "task": "task_goal"}
+"""``curriculum_aim_goal`` -> the replay key ``DiffusionGoalLoss`` reads the AIM term's goal from."""
+
+
 def _check_run_settings(cfg: Any) -> None:
     """The checks every run config shares: a known logger and positive sizes."""
     if cfg.logger not in ("csv", "tensorboard", "wandb"):
@@ -87,6 +91,10 @@ class DiCuRLConfig:
     n_desired_goals: int = 100
     curriculum_goal_noise: float = 0.5
     selection_cost: str = "spread"  # spread | distance
+    # which goal of a matched trajectory's generated set enters the pool (authors: last)
+    selection_pick: str = "last"  # last (from the trajectory's last state) | nearest (to the desired goal)
+    # the goal g of the AIM term r(g_0, g) in Eq. 11 (authors: pursued)
+    curriculum_aim_goal: str = "pursued"  # pursued (the goal of the stored transition) | task (the env's goal)
     xi_d: float = 1.0
     xi_q: float = 10.0
     xi_r: float = 1.0
@@ -113,6 +121,10 @@ class DiCuRLConfig:
         strategies = [strategy.value for strategy in HindsightStrategy]
         if self.aim_her_strategy not in strategies:
             raise ValueError(f"aim_her_strategy must be one of {strategies}, got {self.aim_her_strategy!r}")
+        if self.curriculum_aim_goal not in CURRICULUM_AIM_GOALS:
+            raise ValueError(
+                f"curriculum_aim_goal must be one of {tuple(CURRICULUM_AIM_GOALS)}, got {self.curriculum_aim_goal!r}"
+            )
         if not 0 < self.alpha_min <= self.alpha_max:
             raise ValueError(f"need 0 < alpha_min <= alpha_max, got {self.alpha_min} and {self.alpha_max}")
         _check_run_settings(self)

@@ -42,7 +42,7 @@ from torchrl_dicurl.trainers.builders import (
     make_sac_networks,
     make_trainer,
 )
-from torchrl_dicurl.trainers.config import DiCuRLConfig
+from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, DiCuRLConfig
 from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHook
 from torchrl_dicurl.trainers.trajectories import TrajectoryPool
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
@@ -79,7 +79,8 @@ def _make_proposer(cfg: DiCuRLConfig, diffusion: GoalDiffusion, maze: Any) -> Go
     bounds = {"goal_low": maze.goal_low, "goal_high": maze.goal_high}
     if cfg.method == "dicurl":
         return DiffusionGoalProposer(
-            diffusion, noise_std=cfg.curriculum_goal_noise, cost=cfg.selection_cost, **bounds
+            diffusion, noise_std=cfg.curriculum_goal_noise, cost=cfg.selection_cost, pick=cfg.selection_pick,
+            **bounds,
         )
     if cfg.method == "dicurl_st":
         return FinalStateGoalProposer(diffusion, noise_std=cfg.curriculum_goal_noise, **bounds)
@@ -227,6 +228,7 @@ def build_run(cfg: DiCuRLConfig) -> DiCuRLRun:
                 fills_buffer=aim_buffer is not replay_buffer).register(trainer)
     if cfg.uses_curriculum:
         diffusion_loss = DiffusionGoalLoss(diffusion, sac_loss, aim_loss, xi_d=cfg.xi_d, xi_q=cfg.xi_q, xi_r=cfg.xi_r)
+        diffusion_loss.set_keys(task_goal=CURRICULUM_AIM_GOALS[cfg.curriculum_aim_goal])
         CurriculumHook(
             diffusion_loss,
             torch.optim.Adam(diffusion.parameters(), lr=cfg.diffusion_lr),
