@@ -185,15 +185,28 @@ class _HERReplayBuffer(HERReplayBuffer):
     ``("next", goal)`` is set to it: the two differ where a
     :class:`~torchrl_dicurl.transforms.ResidualGoalTransform` handed out the next goal,
     and the critic's target must value the next state for the goal pursued.
+
+    ``aim_reward``, if given, writes the reward of every sampled transition once, after
+    relabelling (TorchRL applies buffer transforms *before* it, so an appended transform
+    would be computed for the relabelled rows twice).
     """
 
-    def __init__(self, *args: Any, success_distance: float | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        *args: Any,
+        success_distance: float | None = None,
+        aim_reward: AIMRewardTransform | None = None,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(*args, **kwargs)
         self.success_distance = success_distance
+        self.aim_reward = aim_reward
 
     def _sample(self, batch_size: int) -> tuple[Any, dict]:
         data, info = super()._sample(batch_size)
         with data.unlock_():
+            if self.aim_reward is not None:
+                self.aim_reward(data)
             next_goal_key = self._next_key(self.goal_key)
             if next_goal_key in data.keys(True, True):
                 data.set(next_goal_key, data.get(self.goal_key).clone())
@@ -388,9 +401,8 @@ def make_her_replay_buffer(
 ) -> HERReplayBuffer:
     """TorchRL's HER buffer (by default the "future" strategy); rewards are recomputed on relabel.
 
-    TorchRL applies buffer transforms before HER relabels, so an AIM reward needs both
-    places: given an :class:`~torchrl_dicurl.transforms.AIMRewardTransform`, this uses its
-    ``reward_fn`` for the relabelled share *and* appends it to the buffer for the rest.
+    Given an :class:`~torchrl_dicurl.transforms.AIMRewardTransform`, every sampled
+    transition gets the current AIM reward, computed once after relabelling.
 
     Args:
         reward: reward of a relabelled transition (e.g. the sparse reward), or an
@@ -414,7 +426,7 @@ def make_her_replay_buffer(
     """
     is_aim = isinstance(reward, AIMRewardTransform)
     buffer = _HERReplayBuffer(
-        reward.reward_fn if is_aim else reward,
+        stored_reward if is_aim else reward,  # the AIM reward is written after relabelling
         her_ratio=her_ratio,
         strategy=strategy,
         # the goals reached *after* each step (the next achieved goals, as in the HER paper):
@@ -423,10 +435,14 @@ def make_her_replay_buffer(
         # no default batch size: SAC, AIM and the curriculum each sample their own
         storage=LazyTensorStorage(capacity),
         success_distance=success_distance,
+        aim_reward=reward if is_aim else None,
     )
-    if is_aim:
-        buffer.append_transform(reward)
     return buffer
+
+
+def stored_reward(data: TensorDictBase) -> torch.Tensor:
+    """A HER ``reward_fn`` that keeps the stored reward (for buffers whose users read none)."""
+    return data.get(("next", "reward"))
 
 
 def make_logger(kind: str, output_dir: str, exp_name: str | None = None) -> Logger:

@@ -41,6 +41,7 @@ from torchrl_dicurl.trainers.builders import (
     make_sac_loss,
     make_sac_networks,
     make_trainer,
+    stored_reward,
 )
 from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, DiCuRLConfig
 from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHook
@@ -100,10 +101,6 @@ def _input_scales(maze: Any, state_dim: int) -> dict[str, tuple[torch.Tensor, to
 def _recent_buffer(cfg: DiCuRLConfig, capacity: int):
     """The AIM's buffer of the last ``capacity`` transitions, HER-relabelled like SAC's (Eq. 4
     reads no reward, so relabelled transitions keep the stored one)."""
-
-    def stored_reward(td):
-        return td["next", "reward"]
-
     return make_her_replay_buffer(stored_reward, capacity=capacity, her_ratio=cfg.her_ratio,
                                   strategy=cfg.aim_her_strategy)
 
