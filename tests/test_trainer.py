@@ -402,6 +402,7 @@ def test_curriculum_aim_goal_chooses_the_goal_of_the_aim_term(tmp_path, choice, 
     assert run.trainer._modules["curriculum"].loss.tensor_keys.task_goal == key
 
 
-def test_unknown_curriculum_aim_goal_raises(tmp_path):
-    with pytest.raises(ValueError, match="curriculum_aim_goal"):
-        tiny_cfg(tmp_path, curriculum_aim_goal="final")
+@pytest.mark.parametrize("name", ["curriculum_aim_goal", "selection_pick"])
+def test_unknown_curriculum_choice_raises(tmp_path, name):
+    with pytest.raises(ValueError, match=name):
+        tiny_cfg(tmp_path, **{name: "final"})

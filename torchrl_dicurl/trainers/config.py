@@ -12,6 +12,8 @@ from typing import Any
 
 from torchrl.data.replay_buffers.her import HindsightStrategy
 
+from torchrl_dicurl.curriculum.selection import PICKS
+
 METHODS = ("dicurl", "dicurl_st", "sac", "sac_random_start")
 """Training variants: DiCuRL, its s_T strategy (Supp. B), plain SAC from the fixed start,
 plain SAC from a random feasible start (Fig. 5). The ablations of Fig. 4 are
@@ -121,6 +123,8 @@ class DiCuRLConfig:
         strategies = [strategy.value for strategy in HindsightStrategy]
         if self.aim_her_strategy not in strategies:
             raise ValueError(f"aim_her_strategy must be one of {strategies}, got {self.aim_her_strategy!r}")
+        if self.selection_pick not in PICKS:
+            raise ValueError(f"selection_pick must be one of {PICKS}, got {self.selection_pick!r}")
         if self.curriculum_aim_goal not in CURRICULUM_AIM_GOALS:
             raise ValueError(
                 f"curriculum_aim_goal must be one of {tuple(CURRICULUM_AIM_GOALS)}, got {self.curriculum_aim_goal!r}"

@@ -114,7 +114,9 @@ def _env_kwargs(cfg: DiCuRLConfig) -> dict[str, Any]:
     return kwargs
 
 
-def _residual_goals(cfg: DiCuRLConfig, proposer: GoalProposer, diffusion: GoalDiffusion, maze: Any) -> ResidualGoalTransform:
+def _residual_goals(
+    cfg: DiCuRLConfig, proposer: GoalProposer, diffusion: GoalDiffusion, maze: Any
+) -> ResidualGoalTransform:
     """Residual goals around the diffusion model's goal for the current state once the
     curriculum has been refreshed (the authors switch after 2,048 steps), around the
     achieved goal before that and for the methods without a curriculum."""
