@@ -12,16 +12,15 @@ from __future__ import annotations
 import contextlib
 import logging
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import Tensor
 from torchrl.data import Categorical, Composite, TensorSpec
-from torchrl.envs.transforms import Transform
-
 from torchrl_dicurl.curriculum.proposers import GoalProposer
+from torchrl_dicurl.transforms._keyed import KeyedTransform
 
 logger = logging.getLogger(__name__)
 
@@ -63,7 +62,7 @@ def sparse_goal_reward(achieved_goal: Tensor, desired_goal: Tensor, threshold: f
     return torch.where(reached, zeros, zeros - 1)
 
 
-class CurriculumGoalTransform(Transform):
+class CurriculumGoalTransform(KeyedTransform):
     """Replaces the env's desired goal with a curriculum goal (DiCuRL, Algorithm 2).
 
     **At reset**, for the envs being reset (the ``"_reset"`` mask of batched envs is
@@ -137,7 +136,7 @@ class CurriculumGoalTransform(Transform):
             authors' setting). Defaults to ``True``.
 
     Keys can also be changed with :meth:`set_keys` (including ``terminated``,
-    ``truncated`` and ``done``).
+    ``truncated`` and ``done``), e.g. ``transform.set_keys(success="success")``.
 
     Examples:
         >>> import torch
@@ -202,7 +201,6 @@ class CurriculumGoalTransform(Transform):
         self.reward_fn = reward_fn
         self.terminate_on_success = terminate_on_success
         self.enabled = True
-        self._keys = self._AcceptedKeys()
         self.set_keys(
             desired_goal=desired_goal_key,
             achieved_goal=achieved_goal_key,
@@ -212,32 +210,9 @@ class CurriculumGoalTransform(Transform):
         )
 
     # ------------------------------------------------------------------ configuration
-    @property
-    def keys(self) -> CurriculumGoalTransform._AcceptedKeys:
-        """The keys in use (see :meth:`set_keys`)."""
-        return self._keys
-
-    def set_keys(self, **kwargs: NestedKey) -> CurriculumGoalTransform:
-        """Changes keys, e.g. ``set_keys(desired_goal="goal", success="success")``.
-
-        Raises:
-            ValueError: an unknown key name.
-
-        Examples:
-            >>> from torchrl_dicurl.curriculum import PassThroughGoalProposer
-            >>> t = CurriculumGoalTransform(PassThroughGoalProposer()).set_keys(success="success")
-            >>> t.keys.success
-            'success'
-        """
-        known = {f.name for f in fields(self._AcceptedKeys)}
-        unknown = set(kwargs) - known
-        if unknown:
-            raise ValueError(f"unknown keys {sorted(unknown)}; accepted: {sorted(known)}.")
-        for name, key in kwargs.items():
-            setattr(self._keys, name, key)
+    def _keys_changed(self) -> None:
         self.in_keys = [self._keys.achieved_goal, self._keys.desired_goal]
         self.out_keys = [self._keys.desired_goal, self._keys.task_goal]
-        return self
 
     @contextlib.contextmanager
     def disabled(self) -> Iterator[CurriculumGoalTransform]:

@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite
-from torchrl.envs.transforms import Transform
-
+from torchrl_dicurl.transforms._keyed import KeyedTransform
 from torchrl_dicurl.transforms.curriculum import add_state_specs
 
 logger = logging.getLogger(__name__)
@@ -30,7 +29,7 @@ __all__ = ["ResidualGoalTransform"]
 CentreFn = Callable[[TensorDictBase], Tensor]
 
 
-class ResidualGoalTransform(Transform):
+class ResidualGoalTransform(KeyedTransform):
     """Replaces a reached goal with a new one nearby, for the rest of the episode.
 
     Append it **after** a :class:`~torchrl_dicurl.transforms.CurriculumGoalTransform` built
@@ -122,30 +121,12 @@ class ResidualGoalTransform(Transform):
         self.noise = float(noise)
         self.every = int(every)
         self.centre_fn = centre_fn
-        self._keys = self._AcceptedKeys()
         self.set_keys(desired_goal=desired_goal_key, achieved_goal=achieved_goal_key, success=success_key)
 
-    @property
-    def keys(self) -> ResidualGoalTransform._AcceptedKeys:
-        """The keys in use (see :meth:`set_keys`)."""
-        return self._keys
-
-    def set_keys(self, **kwargs: NestedKey) -> ResidualGoalTransform:
-        """Changes keys, e.g. ``set_keys(desired_goal="goal")``.
-
-        Raises:
-            ValueError: an unknown key name.
-        """
-        known = {f.name for f in fields(self._AcceptedKeys)}
-        unknown = set(kwargs) - known
-        if unknown:
-            raise ValueError(f"unknown keys {sorted(unknown)}; accepted: {sorted(known)}.")
-        for name, key in kwargs.items():
-            setattr(self._keys, name, key)
+    def _keys_changed(self) -> None:
         keys = self._keys
         self.in_keys = [keys.achieved_goal, keys.desired_goal, keys.success, keys.residual, keys.goal_age]
         self.out_keys = [keys.desired_goal, keys.residual, keys.goal_age]
-        return self
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         shape = (*tensordict_reset.batch_size, 1)
