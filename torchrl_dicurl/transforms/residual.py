@@ -4,9 +4,8 @@ The DiCuRL authors' maze code (inherited from OUTPACE, not described in the pape
 end a training episode when its curriculum goal is reached. The agent gets a new goal near
 where it stands, a *residual* goal ``centre + U(-noise, noise)``, redrawn whenever it is
 reached and every ``every`` steps, until the episode's time limit. Episodes then always run
-to the horizon and carry the agent beyond the curriculum frontier, which is what moves the
-frontier: the diffusion model is trained on, and its goals selected from, the states of
-these longer trajectories.
+to the horizon and carry the agent beyond the curriculum frontier, so the trajectories the
+diffusion model learns from, and selects its goals from, reach past it too.
 """
 from __future__ import annotations
 
@@ -19,6 +18,7 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite
+
 from torchrl_dicurl.transforms._keyed import KeyedTransform
 from torchrl_dicurl.transforms.curriculum import add_state_specs
 
