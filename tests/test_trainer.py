@@ -382,6 +382,8 @@ def test_aim_trains_on_the_most_recent_transitions_only(tmp_path):
 
 def test_training_episodes_run_to_the_time_limit_with_residual_goals(tmp_path):
     run = build_run(tiny_cfg(tmp_path, total_steps=400))
+    assert not run.curriculum.terminate_on_success
+    assert any(isinstance(t, ResidualGoalTransform) for t in run.train_env.transform)
     run.trainer.train()
     stored = run.trainer._modules["replay_buffer"].replay_buffer[:]
     assert not stored["next", "terminated"].any()  # reaching a goal no longer ends the episode

@@ -208,7 +208,7 @@ class _HERReplayBuffer(HERReplayBuffer):
             if self.aim_reward is not None:
                 self.aim_reward(data)
             next_goal_key = self._next_key(self.goal_key)
-            if next_goal_key in data.keys(True, True):
+            if data.get(next_goal_key, None) is not None:
                 data.set(next_goal_key, data.get(self.goal_key).clone())
             if self.success_distance is not None:
                 _terminate_on_success(data, self.achieved_goal_key, self.goal_key, self.success_distance)

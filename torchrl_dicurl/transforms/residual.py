@@ -19,6 +19,7 @@ from tensordict.utils import NestedKey
 from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite
 
+from torchrl_dicurl.modules.diffusion import goal_bounds
 from torchrl_dicurl.transforms._keyed import KeyedTransform
 from torchrl_dicurl.transforms.curriculum import add_state_specs
 
@@ -114,10 +115,10 @@ class ResidualGoalTransform(KeyedTransform):
             raise ValueError(f"noise must be >= 0, got {noise}.")
         if every < 1:
             raise ValueError(f"every must be >= 1, got {every}.")
-        self.register_buffer("goal_low", torch.as_tensor(goal_low, dtype=torch.float32))
-        self.register_buffer("goal_high", torch.as_tensor(goal_high, dtype=torch.float32))
-        if (self.goal_low > self.goal_high).any():
-            raise ValueError(f"goal_low {self.goal_low} exceeds goal_high {self.goal_high}.")
+        goal_dim = max(torch.as_tensor(goal_low).numel(), torch.as_tensor(goal_high).numel())
+        low, high = goal_bounds(goal_low, goal_high, goal_dim)
+        self.register_buffer("goal_low", low)
+        self.register_buffer("goal_high", high)
         self.noise = float(noise)
         self.every = int(every)
         self.centre_fn = centre_fn
