@@ -62,7 +62,8 @@ THRESHOLDS = (1.0, 0.3)
 """Success rates of Table 2 and Table 4, in that order."""
 
 METHOD_LABELS = {
-    "dicurl": "DiCuRL", "dicurl_st": "DiCuRL (s_T)", "sac": "SAC", "sac_random_start": "SAC (random start)",
+    "dicurl": "DiCuRL", "dicurl_st": "DiCuRL (s_T)", "dicurl_no_q": "DiCuRL w/o Q (xi_q=0)",
+    "dicurl_no_aim": "DiCuRL w/o AIM (xi_r=0)", "sac": "SAC", "sac_random_start": "SAC (random start)",
 }
 
 NOT_RUN = "—"
@@ -259,10 +260,12 @@ def find_runs(paths: Sequence[str | Path]) -> list[Path]:
 
 
 def group_summaries(summaries: Sequence[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
-    """Summaries grouped by ``(env, method)``."""
+    """Summaries grouped by ``(env, run_method)``: the Fig. 4 ablations are rows of their own."""
+    from torchrl_dicurl.viz.runs import run_method
+
     groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
     for summary in summaries:
-        groups[(summary["env"], summary["method"])].append(summary)
+        groups[(summary["env"], run_method(summary))].append(summary)
     return dict(groups)
 
 
@@ -274,13 +277,15 @@ RUN_ONLY_FIELDS = {"seed", "output_dir", "device", "num_threads", "progress_bar"
 def setting_differences(groups: dict[tuple[str, str], list[dict[str, Any]]]) -> list[str]:
     """One line per (env, method) group whose runs differ in a setting besides the seed.
 
-    Such runs (an ablation ``xi_q=0`` next to ``dicurl``, two budgets) are pooled as one
-    method by the tables; the report lists them so that it is seen.
+    Such runs (two budgets, another ``aim_lambda``) are pooled as one method by the tables;
+    the report lists them so that it is seen. The Eq. 11 ablations are not pooled: they are
+    methods of their own (:func:`torchrl_dicurl.viz.runs.run_method`).
 
     Examples:
-        >>> runs = [{"seed": 0, "config": {"seed": 0, "xi_q": 10.0}}, {"seed": 1, "config": {"seed": 1, "xi_q": 0.0}}]
+        >>> runs = [{"seed": 0, "config": {"seed": 0, "total_steps": 50000}},
+        ...         {"seed": 1, "config": {"seed": 1, "total_steps": 100000}}]
         >>> setting_differences({("PointUMaze", "dicurl"): runs})
-        ['PointUMaze / dicurl: xi_q differs (0.0, 10.0)']
+        ['PointUMaze / dicurl: total_steps differs (100000, 50000)']
     """
     lines = []
     for (env, method), runs in sorted(groups.items()):
@@ -368,7 +373,10 @@ PER_SEED_FIELDS = ("run", "env", "method", "seed", "steps_to_success_0.3", "step
 
 def per_seed_rows(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[dict[str, Any]]:
     """One row per run (name, summary): the fields of :data:`PER_SEED_FIELDS`."""
-    rows = [{"run": name, **{k: summary.get(k) for k in PER_SEED_FIELDS[1:]}} for name, summary in runs]
+    from torchrl_dicurl.viz.runs import run_method
+
+    rows = [{"run": name, **{k: summary.get(k) for k in PER_SEED_FIELDS[1:]}, "method": run_method(summary)}
+            for name, summary in runs]
     return sorted(rows, key=lambda r: (r["env"], r["method"], r["seed"]))
 
 

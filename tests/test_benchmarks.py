@@ -228,16 +228,39 @@ def test_throughput_of_a_tiny_run_has_every_part(tmp_path):
     assert all(part in text for part in tp.CATEGORIES)
 
 
+def _with_config(run: Path, **config) -> Path:
+    summary = json.loads((run / "summary.json").read_text())
+    summary["config"].update(output_dir=str(run), **config)
+    (run / "summary.json").write_text(json.dumps(summary))
+    return run
+
+
 def test_report_warns_when_a_group_pools_different_settings(tmp_path):
     root = tmp_path / "grid"
-    for seed, xi_q in ((0, 10.0), (1, 0.0)):
-        run = write_fake_run(root / f"seed{seed}", "PointUMaze", "dicurl", seed, 10_000, None)
-        summary = json.loads((run / "summary.json").read_text())
-        summary["config"].update(xi_q=xi_q, output_dir=str(run))
-        (run / "summary.json").write_text(json.dumps(summary))
+    for seed, lam in ((0, 10.0), (1, 50.0)):
+        _with_config(write_fake_run(root / f"seed{seed}", "PointUMaze", "dicurl", seed, 10_000, None), aim_lambda=lam)
     report, *_ = se.write_report([root], tmp_path / "out", plot=False)
-    assert "Warning, pooled runs with different settings: PointUMaze / dicurl: xi_q differs (0.0, 10.0)" in (
+    assert "Warning, pooled runs with different settings: PointUMaze / dicurl: aim_lambda differs (10.0, 50.0)" in (
         report.read_text())
+
+
+def test_ablations_are_rows_of_their_own(tmp_path):
+    root = tmp_path / "grid"
+    for name, (to_10, weights) in {"full": (20_000, {}), "no_q": (40_000, {"xi_q": 0.0}),
+                                   "no_aim": (None, {"xi_r": 0}), "sac": (30_000, {"xi_q": 0.0})}.items():
+        method = "sac" if name == "sac" else "dicurl"
+        _with_config(write_fake_run(root / name, "PointUMaze", method, 0, 10_000, to_10),
+                     **{"xi_q": 10.0, "xi_r": 1.0, **weights})
+    report, table2, *_ = se.write_report([root], tmp_path / "out", plot=False)
+    text = report.read_text()
+    assert "Warning" not in text  # nothing pooled: each ablation is its own method
+    assert "| DiCuRL (`dicurl`) | 20,000 +- 0 |" in text
+    assert "| DiCuRL w/o Q (xi_q=0) (`dicurl_no_q`) | 40,000 +- 0 |" in text
+    assert "| DiCuRL w/o AIM (xi_r=0) (`dicurl_no_aim`) | not reached (0 of 1 seeds in 60,000 steps) |" in text
+    assert "| SAC (`sac`) | 30,000 +- 0 |" in text  # SAC has no Eq. 11 to ablate
+    with open(tmp_path / "out" / "per_seed.csv") as f:
+        assert {r["run"]: r["method"] for r in csv.DictReader(f)} == {
+            "full": "dicurl", "no_q": "dicurl_no_q", "no_aim": "dicurl_no_aim", "sac": "sac"}
 
 
 @pytest.mark.parametrize("module", [se, tp, sys.modules["paper_numbers"]], ids=lambda m: m.__name__)

@@ -26,7 +26,14 @@ from torchrl_dicurl.viz.maps import (
 )
 from torchrl_dicurl.viz.maze import draw_maze
 from torchrl_dicurl.viz.report import plot_success_by_env, write_plots
-from torchrl_dicurl.viz.runs import NotARunDirError, check_run_dir, group_runs, load_run, load_summary
+from torchrl_dicurl.viz.runs import (
+    NotARunDirError,
+    check_run_dir,
+    group_runs,
+    load_run,
+    load_summary,
+    run_method,
+)
 
 __all__ = [
     "NotARunDirError",
@@ -51,6 +58,7 @@ __all__ = [
     "q_value_map",
     "rest_state",
     "run_maps",
+    "run_method",
     "sac_q_function",
     "success_band",
     "write_plots",

@@ -138,8 +138,30 @@ def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[DiCuRLRun]:
         yield run
 
 
+ABLATIONS = {"xi_q": "no_q", "xi_r": "no_aim"}
+"""Eq. 11 weight -> suffix of :func:`run_method` when a curriculum run sets it to 0."""
+
+
+def run_method(summary: dict[str, Any]) -> str:
+    """The method a run stands for: its ``method``, with the Eq. 11 terms it switched off.
+
+    A curriculum run with ``xi_q=0`` or ``xi_r=0`` is one of the paper's Fig. 4 ablations,
+    not DiCuRL, so plots and tables keep it apart; the SAC baselines have no Eq. 11.
+
+    Examples:
+        >>> run_method({"method": "dicurl", "config": {"xi_q": 0.0, "xi_r": 1.0}})
+        'dicurl_no_q'
+        >>> run_method({"method": "sac", "config": {"xi_q": 0.0}})
+        'sac'
+    """
+    method, config = summary["method"], summary.get("config", {})
+    if not method.startswith("dicurl"):
+        return method
+    return "_".join([method, *(suffix for key, suffix in ABLATIONS.items() if config.get(key) == 0)])
+
+
 def group_runs(run_dirs: Sequence[str | Path]) -> dict[tuple[str, str], list[Path]]:
-    """Groups run dirs by ``(env, method)`` read from their ``summary.json``.
+    """Groups run dirs by ``(env, run_method)`` read from their ``summary.json``.
 
     Examples:
         >>> group_runs(["runs/u0", "runs/u1", "runs/n0"])  # doctest: +SKIP
@@ -148,7 +170,7 @@ def group_runs(run_dirs: Sequence[str | Path]) -> dict[tuple[str, str], list[Pat
     groups: dict[tuple[str, str], list[Path]] = defaultdict(list)
     for run_dir in run_dirs:
         summary = load_summary(run_dir)
-        groups[(summary["env"], summary["method"])].append(Path(run_dir))
+        groups[(summary["env"], run_method(summary))].append(Path(run_dir))
     return dict(groups)
 
 
