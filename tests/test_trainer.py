@@ -197,6 +197,16 @@ def test_steps_to_success_and_bad_config():
         DiCuRLConfig(total_steps=0)
 
 
+@pytest.mark.parametrize("config", ["DiCuRLConfig", "FetchConfig"])
+@pytest.mark.parametrize("bad", [{"batch_size": 0}, {"frames_per_batch": -1}, {"eval_every_steps": 0},
+                                 {"eval_episodes": 0}, {"logger": "mlflow"}], ids=lambda bad: next(iter(bad)))
+def test_both_run_configs_share_the_run_checks(config, bad):
+    import torchrl_dicurl.trainers as trainers
+
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        getattr(trainers, config)(**bad)
+
+
 def test_her_buffer_with_aim_reward_relabels_every_sampled_reward():
     from tensordict import TensorDict
 

@@ -2,7 +2,7 @@
 HGG, DiCuRL) on TorchRL's ``Trainer``."""
 from __future__ import annotations
 
-from torchrl_dicurl.trainers.config import FETCH_LEARNERS, METHODS, DiCuRLConfig, FetchConfig
+from torchrl_dicurl.trainers.config import FETCH_LEARNERS, METHODS, DiCuRLConfig, FetchConfig, RunConfig
 from torchrl_dicurl.trainers.dicurl import DiCuRLRun, build_run, steps_to_success, summarize, train, train_run
 from torchrl_dicurl.trainers.fetch import FetchRun, build_fetch_run, train_fetch
 from torchrl_dicurl.trainers.hooks import (
@@ -29,6 +29,7 @@ __all__ = [
     "FetchRun",
     "HGGHook",
     "NormalizerHook",
+    "RunConfig",
     "METHODS",
     "TrajectoryPool",
     "build_fetch_run",

@@ -8,7 +8,7 @@ without a second copy of the defaults in YAML.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 from torchrl.data.replay_buffers.her import HindsightStrategy
 
@@ -24,35 +24,54 @@ CURRICULUM_AIM_GOALS = {"pursued": "desired_goal", "task": "task_goal"}
 """``curriculum_aim_goal`` -> the replay key ``DiffusionGoalLoss`` reads the AIM term's goal from."""
 
 
-def _check_run_settings(cfg: Any) -> None:
-    """The checks every run config shares: a known logger and positive sizes."""
-    if cfg.logger not in ("csv", "tensorboard", "wandb"):
-        raise ValueError(f"logger must be 'csv', 'tensorboard' or 'wandb', got {cfg.logger!r}")
-    for name in ("total_steps", "batch_size", "frames_per_batch", "eval_episodes"):
-        if getattr(cfg, name) <= 0:
-            raise ValueError(f"{name} must be positive, got {getattr(cfg, name)}")
-
-
 @dataclass
-class DiCuRLConfig:
-    """All settings of one run. Defaults follow the authors' maze runs.
-
-    Attributes are grouped by the part of Algorithm 2 they configure; each one is a Hydra
-    override of the same name (``total_steps=200000``).
+class RunConfig:
+    """The settings every training run has, whatever it learns: what it runs, where it writes,
+    how it runs, and when it evaluates and stops. :class:`DiCuRLConfig` and
+    :class:`FetchConfig` extend it and set their own defaults.
     """
 
-    # run
-    env: str = "PointUMaze"
-    method: str = "dicurl"
+    env: str = ""
     seed: int = 0
     total_steps: int = 100_000
-    output_dir: str = "outputs/dicurl"
+    output_dir: str = "outputs/run"
     device: str = "cpu"
     num_threads: int | None = None  # torch intra-op threads; 1 lets seeds run side by side
     progress_bar: bool = True
     logger: str = "csv"  # csv | tensorboard | wandb
     checkpoint_every_steps: int = 5_000
     resume: bool = True
+    eval_every_steps: int = 1_000
+    eval_episodes: int = 10
+    stop_at_success: float | None = None  # e.g. 1.0: end the run at the first such evaluation
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    positive_fields: ClassVar[tuple[str, ...]] = ("total_steps", "eval_every_steps", "eval_episodes")
+    """Fields that ``__post_init__`` requires to be > 0; subclasses add their own."""
+
+    def __post_init__(self) -> None:
+        if self.logger not in ("csv", "tensorboard", "wandb"):
+            raise ValueError(f"logger must be 'csv', 'tensorboard' or 'wandb', got {self.logger!r}")
+        for name in self.positive_fields:
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+
+
+@dataclass
+class DiCuRLConfig(RunConfig):
+    """All settings of one maze run. Defaults follow the authors' maze runs.
+
+    Attributes are grouped by the part of Algorithm 2 they configure; each one is a Hydra
+    override of the same name (``total_steps=200000``). The run, evaluation and stopping
+    settings are :class:`RunConfig`'s (evaluation: 10 deterministic episodes on the true
+    desired goal every 1000 steps).
+    """
+
+    # run (the other run settings: RunConfig)
+    env: str = "PointUMaze"
+    method: str = "dicurl"
+    output_dir: str = "outputs/dicurl"
+    positive_fields = (*RunConfig.positive_fields, "batch_size", "frames_per_batch")
 
     # SAC (actor and twin critics 3 x 512 ReLU, one update per env step)
     hidden_dim: int = 512
@@ -108,14 +127,8 @@ class DiCuRLConfig:
     residual_goal_noise: float = 2.5
     residual_goal_every: int = 10
 
-    # evaluation (10 deterministic episodes on the true desired goal every 1000 steps)
-    eval_every_steps: int = 1_000
-    eval_episodes: int = 10
-    stop_at_success: float | None = None  # e.g. 1.0: end the run at the first such evaluation
-
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.reward not in ("aim", "sparse"):
@@ -131,7 +144,6 @@ class DiCuRLConfig:
             )
         if not 0 < self.alpha_min <= self.alpha_max:
             raise ValueError(f"need 0 < alpha_min <= alpha_max, got {self.alpha_min} and {self.alpha_max}")
-        _check_run_settings(self)
 
     @property
     def uses_curriculum(self) -> bool:
@@ -160,24 +172,21 @@ DiCuRL's diffusion curriculum; all train DDPG + HER on the sparse reward."""
 
 
 @dataclass
-class FetchConfig:
+class FetchConfig(RunConfig):
     """All settings of one Fetch run (Supp. E). Defaults follow REFERENCE.md / HGG's code.
 
     Each attribute is a Hydra override of the same name (``learner=hgg env=FetchPickAndPlace``).
+    The run, evaluation and stopping settings are :class:`RunConfig`'s; evaluation is the
+    object's success at the goal at the last step, as HER / HGG measure it.
     """
 
-    # run
+    # run (the other run settings: RunConfig)
     env: str = "FetchPush"
     learner: str = "ddpg_her"
-    seed: int = 0
-    total_steps: int = 100_000
     output_dir: str = "outputs/fetch"
-    device: str = "cpu"
-    num_threads: int | None = None
-    progress_bar: bool = True
-    logger: str = "csv"
     checkpoint_every_steps: int = 10_000
-    resume: bool = True
+    eval_every_steps: int = 2_500
+    positive_fields = (*RunConfig.positive_fields, "batch_size", "frames_per_batch")
 
     # DDPG + HER (actor and critic 3 x 256 ReLU; 50-step episodes)
     hidden_dim: int = 256
@@ -224,19 +233,12 @@ class FetchConfig:
     aim_goal_noise: float = 0.01  # jitter of the desired goal in Eq. 4 (metres)
     aim_smoothness_margin: float = 0.05  # at most one step's object displacement
 
-    # evaluation (success of the object at the goal at the last step, as HER / HGG)
-    eval_every_steps: int = 2_500
-    eval_episodes: int = 10
-    stop_at_success: float | None = None
-
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.learner not in FETCH_LEARNERS:
             raise ValueError(f"learner must be one of {FETCH_LEARNERS}, got {self.learner!r}")
         if self.env not in ("FetchPush", "FetchPickAndPlace"):
             raise ValueError(f"env must be 'FetchPush' or 'FetchPickAndPlace', got {self.env!r}")
-        _check_run_settings(self)
 
     @property
     def method(self) -> str:
