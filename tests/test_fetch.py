@@ -166,6 +166,46 @@ def test_critic_targets_are_clipped_to_the_sparse_return_range(clip):
         assert out["target_value_max"].item() > 5.0
 
 
+def test_action_penalty_pulls_the_actor_off_the_action_bounds():
+    from torchrl_dicurl.objectives import ActionPenaltyDDPGLoss
+
+    env = make_env("FetchPush", seed=0)
+    torch.manual_seed(0)
+    actor, qvalue = make_ddpg_networks(env, hidden_dim=16)
+    with torch.no_grad():  # an actor pinned near the action bounds
+        actor.module[0].module[-1].bias.fill_(3.0)
+    batch = env.rollout(50)
+    loss = ActionPenaltyDDPGLoss(actor, qvalue, action_l2=1.0)
+    action = actor(batch.clone())["action"]
+    out = loss(batch)
+    torch.testing.assert_close(out["loss_action_l2"], action.pow(2).mean())
+    actor_params = list(loss.actor_network_params.flatten_keys().values(True, True))
+    optim = torch.optim.Adam(actor_params, lr=1e-2)
+    for _ in range(100):  # the penalty alone: the actions shrink towards 0
+        optim.zero_grad()
+        loss.action_penalty(batch).backward()
+        optim.step()
+    assert loss.action_penalty(batch).item() < 0.1 * out["loss_action_l2"].item()
+    assert "loss_action_l2" not in ActionPenaltyDDPGLoss(actor, qvalue, action_l2=0.0)(batch).keys()
+    with pytest.raises(ValueError, match="action_l2"):
+        ActionPenaltyDDPGLoss(actor, qvalue, action_l2=-1.0)
+
+
+def test_target_networks_move_once_per_episode(tmp_path):
+    """HGG's DDPG: 20 updates per episode, then one polyak step of the targets."""
+    cfg = tiny_cfg(tmp_path, total_steps=100, updates_per_step=0.1)  # 2 episodes, 5 updates each
+    run = build_fetch_run(cfg)
+    loss = run.agent_loss
+    online, target = loss.value_network_params, loss.target_value_network_params
+    steps = []
+    run.trainer.register_op("post_steps", lambda: steps.append((online.clone(), target.clone())))
+    run.trainer.train()
+    (online_1, target_1), (online_2, target_2) = steps
+    assert (online_1 != online_2).any()  # the critic trained in between
+    expected = target_1.apply(lambda t, o: cfg.polyak * t + (1 - cfg.polyak) * o, online_2)
+    torch.testing.assert_close(target_2, expected)  # one soft update, after the episode's updates
+
+
 def test_hgg_cost_uses_values_and_initial_distance():
     achieved = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]]])
     desired, initial = torch.tensor([[2.0, 0.0]]), torch.tensor([[0.0, 0.0]])

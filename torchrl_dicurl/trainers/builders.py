@@ -26,12 +26,13 @@ from torchrl.modules import (
     TanhNormal,
     ValueOperator,
 )
-from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate
+from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 from torchrl.objectives.value import TD0Estimator
 from torchrl.record.loggers import Logger, generate_exp_name, get_logger
 from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 
 from torchrl_dicurl.modules.normalization import FixedNormalizer, NormalizedInputs, RunningNormalizer
+from torchrl_dicurl.objectives.ddpg import ActionPenaltyDDPGLoss
 from torchrl_dicurl.trainers.hooks import DetachedOptimizationStepper
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 from torchrl_dicurl.transforms.curriculum import goal_reached
@@ -357,7 +358,8 @@ def make_ddpg_loss(
     gamma: float = 0.98,
     polyak: float = 0.95,
     clip_target: tuple[float, float] | None = None,
-) -> tuple[DDPGLoss, SoftUpdate]:
+    action_l2: float = 0.0,
+) -> tuple[ActionPenaltyDDPGLoss, SoftUpdate]:
     """TorchRL's DDPG loss with target actor and critic, soft-updated with ``polyak``.
 
     Args:
@@ -367,6 +369,8 @@ def make_ddpg_loss(
         polyak: target <- polyak target + (1 - polyak) online (HER/HGG: 0.95).
         clip_target: if given, ``(low, high)`` bounds of the critic's TD(0) target
             (:class:`ClippedTD0Estimator`); HER/HGG use ``(-1 / (1 - gamma), 0)``.
+        action_l2: weight of HER's action penalty in the actor loss
+            (:class:`~torchrl_dicurl.objectives.ActionPenaltyDDPGLoss`; HER/HGG: 1.0).
 
     Returns:
         ``(loss, target_updater)``.
@@ -378,7 +382,8 @@ def make_ddpg_loss(
         >>> loss.delay_actor, loss.delay_value, type(loss.value_estimator).__name__
         (True, True, 'ClippedTD0Estimator')
     """
-    loss = DDPGLoss(actor, qvalue, delay_actor=True, delay_value=True, loss_function="l2")
+    loss = ActionPenaltyDDPGLoss(actor, qvalue, action_l2=action_l2, delay_actor=True, delay_value=True,
+                                 loss_function="l2")
     loss.make_value_estimator(gamma=gamma)
     if clip_target is not None:
         default = loss.value_estimator
@@ -465,6 +470,10 @@ def make_logger(kind: str, output_dir: str, exp_name: str | None = None) -> Logg
     return get_logger(kind, logger_name=output_dir, experiment_name=exp_name)
 
 
+TARGET_UPDATE_STAGES = {"step": "post_optim", "batch": "post_steps"}
+"""``make_trainer``'s ``target_update`` -> the Trainer stage its target-net update runs at."""
+
+
 def make_trainer(
     cfg: Any,
     collector: Collector,
@@ -473,13 +482,17 @@ def make_trainer(
     replay_buffer: ReplayBuffer,
     output_dir: Path,
     checkpoint: Checkpoint,
+    *,
+    target_update: str = "step",
 ) -> Trainer:
     """TorchRL's ``Trainer`` for an off-policy agent with a replay buffer and target nets.
 
     One optimiser (Adam, ``cfg.lr``) over ``loss``; ``optim_steps_per_batch =
     frames_per_batch * updates_per_step``; each optimisation batch is sampled from
     ``replay_buffer`` (``cfg.batch_size``), every collected batch is stored in it, and the
-    target networks are updated after each step. Checkpoints go to
+    target networks are soft-updated after each optimisation step (``target_update="step"``:
+    SAC, as the authors) or once per collected batch, after its optimisation steps
+    (``"batch"``: HER / HGG's DDPG, one update per episode). Checkpoints go to
     ``output_dir/checkpoints`` every ``cfg.checkpoint_every_steps`` env steps, logs to
     ``output_dir/logs``.
 
@@ -493,6 +506,7 @@ def make_trainer(
         replay_buffer: the agent's replay buffer.
         output_dir: the run's output directory.
         checkpoint: what the checkpoint holds beyond the trainer's own modules.
+        target_update: ``"step"`` or ``"batch"``, when ``target_updater`` steps.
 
     Returns:
         The trainer; hooks are registered on it afterwards.
@@ -500,6 +514,8 @@ def make_trainer(
     Examples:
         >>> trainer = make_trainer(cfg, collector, loss, updater, rb, out, Checkpoint())  # doctest: +SKIP
     """
+    if target_update not in TARGET_UPDATE_STAGES:
+        raise ValueError(f"target_update must be one of {tuple(TARGET_UPDATE_STAGES)}, got {target_update!r}")
     trainer = Trainer(
         collector=collector,
         total_frames=cfg.total_steps,
@@ -520,5 +536,5 @@ def make_trainer(
     trainer.register_op("batch_process", replay_hook.extend)
     trainer.register_op("process_optim_batch", replay_hook.sample)
     trainer.register_module("replay_buffer", replay_hook)
-    trainer.register_op("post_optim", TargetNetUpdaterHook(target_updater))
+    trainer.register_op(TARGET_UPDATE_STAGES[target_update], TargetNetUpdaterHook(target_updater))
     return trainer

@@ -193,7 +193,7 @@ class FetchConfig(RunConfig):
     num_layers: int = 3
     lr: float = 1e-3
     gamma: float = 0.98
-    polyak: float = 0.95
+    polyak: float = 0.95  # target update once per collected episode, after its updates (HGG)
     batch_size: int = 256
     frames_per_batch: int = 50  # one episode per collection
     updates_per_step: float = 0.4  # HGG: 20 batches per 50-step episode
@@ -204,6 +204,7 @@ class FetchConfig(RunConfig):
     random_eps: float = 0.3  # probability of a uniformly random action (HER / HGG)
     normalizer_clip: float = 5.0
     clip_target: bool = True  # critic targets clipped to [-1 / (1 - gamma), 0] (HER's clip_return)
+    action_l2: float = 1.0  # HER / HGG's penalty on the actor's squared actions
     distance_threshold: float = 0.05  # sparse reward -(d > 0.05)
 
     # curriculum (shared by HGG and DiCuRL)

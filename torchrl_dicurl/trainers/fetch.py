@@ -151,7 +151,7 @@ def build_fetch_run(cfg: FetchConfig) -> FetchRun:
     )
     agent_loss, target_updater = make_ddpg_loss(
         actor, qvalue, gamma=cfg.gamma, polyak=cfg.polyak,
-        clip_target=(-1.0 / (1.0 - cfg.gamma), 0.0) if cfg.clip_target else None,
+        clip_target=(-1.0 / (1.0 - cfg.gamma), 0.0) if cfg.clip_target else None, action_l2=cfg.action_l2,
     )
 
     def sparse_reward(td):
@@ -170,7 +170,7 @@ def build_fetch_run(cfg: FetchConfig) -> FetchRun:
                        smoothness_margin=cfg.aim_smoothness_margin) if cfg.learner == "dicurl" else None
     extra = {"diffusion": diffusion, "aim": aim_loss} if cfg.learner == "dicurl" else {}
     trainer = make_trainer(cfg, collector, agent_loss, target_updater, replay_buffer, output_dir,
-                           Checkpoint(rng=GlobalRNGState(), **extra))
+                           Checkpoint(rng=GlobalRNGState(), **extra), target_update="batch")
     NormalizerHook(*normalizers).register(trainer)
 
     goals_csv = output_dir / "curriculum_goals.csv"
