@@ -293,3 +293,15 @@ def test_dicurl_trains_ddpg_on_the_sparse_reward_and_resumes_normalisation(tmp_p
     distance = (sample["next", "achieved_goal"] - sample["desired_goal"]).norm(dim=-1, keepdim=True)
     torch.testing.assert_close(sample["next", "reward"], -(distance > 0.05).float())
     assert run.curriculum.proposer.diffusion is run.diffusion
+
+
+@pytest.mark.parametrize("selection_cost, start_weight", [("distance", 3.0), ("spread", 0.0)])
+def test_dicurl_selection_cost_on_fetch(tmp_path, selection_cost, start_weight):
+    """The authors' Fetch code: HGG's distance + 3 x start distance on generated goals."""
+    run = build_fetch_run(tiny_cfg(tmp_path, learner="dicurl", selection_cost=selection_cost))
+    assert (run.proposer.cost, run.proposer.start_weight, run.proposer.pick) == (selection_cost, start_weight, "nearest")
+    if start_weight:  # the smoke run above refreshes this proposer, which needs the tasks' starts
+        with pytest.raises(ValueError, match="needs initial_goals"):
+            run.proposer.refresh(torch.zeros(2, 3, 25), torch.zeros(2, 3))
+    with pytest.raises(ValueError, match="selection_cost"):
+        tiny_cfg(tmp_path, learner="dicurl", selection_cost="wasserstein")

@@ -10,6 +10,7 @@ import torch
 from torchrl_dicurl.curriculum import (
     NETWORKX_COST_LEVELS,
     distance_cost,
+    hgg_cost,
     min_cost_matching,
     select_curriculum_goals,
     spread_cost,
@@ -206,3 +207,20 @@ def test_pick_last_takes_the_goal_generated_from_each_matched_trajectorys_last_s
     torch.testing.assert_close((nearest.goals - desired).norm(dim=-1), distance)
     with pytest.raises(ValueError, match="pick"):
         select_curriculum_goals(candidates, desired, pick="first")
+
+
+def test_start_term_matches_each_task_to_the_trajectory_that_starts_where_it_starts():
+    # two generated goal sets that reach the same goal, from opposite starts
+    candidates = torch.tensor([[[0.0, 0.0], [2.0, 2.0]], [[4.0, 0.0], [2.0, 2.0]]])
+    desired = torch.tensor([[2.0, 2.0], [2.0, 2.0]])
+    initial = torch.tensor([[4.0, 0.0], [0.0, 0.0]])  # task 0 starts at (4, 0), task 1 at (0, 0)
+    res = select_curriculum_goals(candidates, desired, cost="distance", initial_goals=initial, start_weight=3.0)
+    assert dict(zip(res.desired_index.tolist(), res.candidate_index.tolist())) == {0: 1, 1: 0}
+    torch.testing.assert_close(res.goals, desired)  # the goal at the minimising step
+    # with the "distance" cost it is HGG's cost with zero values (the authors' Fetch selection)
+    hgg = hgg_cost(candidates, torch.zeros(2, 2), desired, initial, c=3.0).cost
+    assert res.total_cost == pytest.approx(brute_force_min_cost(hgg.numpy()))
+    with pytest.raises(ValueError, match="needs initial_goals"):
+        select_curriculum_goals(candidates, desired, start_weight=3.0)
+    with pytest.raises(ValueError, match=r"initial_goals must be \(K, 2\)"):
+        select_curriculum_goals(candidates, desired, initial_goals=torch.zeros(2, 3), start_weight=3.0)

@@ -23,6 +23,7 @@ from torchrl_dicurl.curriculum.selection import (
     min_cost_matching,
     select_curriculum_goals,
     spread_cost,
+    start_distance,
 )
 
 __all__ = [
@@ -40,4 +41,5 @@ __all__ = [
     "min_cost_matching",
     "select_curriculum_goals",
     "spread_cost",
+    "start_distance",
 ]

@@ -242,6 +242,10 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         pick: which goal of a matched trajectory's set enters the pool, ``"nearest"`` to
             its desired goal or ``"last"`` (from its last state, the authors' code).
             Defaults to ``"nearest"``.
+        start_weight: weight of HGG's initial-state term in the selection cost (see
+            :func:`~torchrl_dicurl.curriculum.select_curriculum_goals`); when positive,
+            :meth:`refresh` needs the tasks' ``initial_goals``. Defaults to 0 (mazes; the
+            authors' Fetch code uses 3 with the ``"distance"`` cost).
         capacity: most goals the pool holds (at least the number of desired goals ``K``).
             Defaults to 1024.
 
@@ -273,6 +277,7 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         cost: str | CostFn = "spread",
         solver: str = "auto",
         pick: str = "nearest",
+        start_weight: float = 0.0,
         capacity: int = 1024,
     ) -> None:
         super().__init__(
@@ -280,16 +285,23 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         )
         if pick not in PICKS:
             raise ValueError(f"pick must be one of {PICKS}, got {pick!r}.")
+        if start_weight < 0:
+            raise ValueError(f"start_weight must be >= 0, got {start_weight}.")
         self.cost = cost
         self.solver = solver
         self.pick = pick
+        self.start_weight = float(start_weight)
 
-    def refresh(self, trajectory_states: Tensor, desired_goals: Tensor) -> SelectionResult:
+    def refresh(
+        self, trajectory_states: Tensor, desired_goals: Tensor, initial_goals: Tensor | None = None
+    ) -> SelectionResult:
         """Samples goal sets from trajectory states and refills the pool by selection (Eq. 12).
 
         Args:
             trajectory_states: ``(M, T, state_dim)``, the states of ``M`` trajectories.
             desired_goals: ``(K, d)`` samples of the desired-goal distribution.
+            initial_goals: ``(K, d)`` the same tasks' initial achieved goals; used (and
+                required) when ``start_weight > 0``.
 
         Returns:
             the :class:`~torchrl_dicurl.curriculum.SelectionResult`; its ``goals`` are the
@@ -304,7 +316,8 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         candidate_goals = self._clip(self.diffusion.sample(trajectory_states, keep_graph=False))
         desired_goals = desired_goals.to(candidate_goals)
         selection = select_curriculum_goals(
-            candidate_goals, desired_goals, cost=self.cost, solver=self.solver, pick=self.pick
+            candidate_goals, desired_goals, cost=self.cost, solver=self.solver, pick=self.pick,
+            initial_goals=initial_goals, start_weight=self.start_weight,
         )
         self.set_pool(selection.goals)
         return selection

@@ -239,6 +239,28 @@ def _goal_distances(candidate_goals: Tensor, desired_goals: Tensor) -> Tensor:
     return torch.cdist(candidate_goals, desired_goals.unsqueeze(0).expand(m, -1, -1))
 
 
+def start_distance(goal_sets: Tensor, initial_goals: Tensor) -> Tensor:
+    """HGG's initial-state term: ``||a_i0 - a0*_j||`` between each set's first goal and each task's start.
+
+    Args:
+        goal_sets: ``(M, T, d)`` achieved or generated goals of ``M`` trajectories.
+        initial_goals: ``(K, d)`` initial achieved goals of ``K`` tasks.
+
+    Returns:
+        ``(M, K)`` distances.
+
+    Examples:
+        >>> import torch
+        >>> start_distance(torch.tensor([[[0.0, 0.0], [5.0, 5.0]]]), torch.tensor([[3.0, 4.0]]))
+        tensor([[5.]])
+    """
+    if initial_goals.ndim != 2 or initial_goals.shape[-1] != goal_sets.shape[-1]:
+        raise ValueError(
+            f"initial_goals must be (K, {goal_sets.shape[-1]}), got shape {tuple(initial_goals.shape)}."
+        )
+    return torch.cdist(goal_sets[:, 0], initial_goals.to(goal_sets))
+
+
 class HGGCost(NamedTuple):
     """HGG's matching costs and, per edge, the time step whose achieved goal it uses.
 
@@ -305,8 +327,7 @@ def hgg_cost(
         values.unsqueeze(-1) * (1.0 - gamma) * max_distance / L
     )
     best, best_step = per_step.min(dim=1)
-    start = torch.cdist(achieved_goals[:, 0], initial_goals)
-    return HGGCost(best + c * start, best_step)
+    return HGGCost(best + c * start_distance(achieved_goals, initial_goals), best_step)
 
 
 _COSTS: dict[str, CostFn] = {"spread": spread_cost, "distance": distance_cost}
@@ -323,10 +344,14 @@ def select_curriculum_goals(
     cost: str | CostFn = "spread",
     solver: str = "auto",
     pick: str = "nearest",
+    initial_goals: Tensor | None = None,
+    start_weight: float = 0.0,
 ) -> SelectionResult:
     """Select curriculum goals from generated candidate sets (paper Eq. 12).
 
-    Builds the ``(M, K)`` edge costs between candidate sets and desired goals, solves the
+    Builds the ``(M, K)`` edge costs between candidate sets and desired goals (plus, with
+    ``start_weight > 0``, HGG's ``start_weight * ||g_i0 - a0*_j||`` to each task's initial
+    achieved goal: the authors' Fetch code, where the object's start varies), solves the
     min-cost max-flow with :func:`min_cost_matching`, and returns, for each matched pair
     ``(i, j)``, one goal of candidate set ``i``: with ``pick="nearest"`` the one nearest to
     desired goal ``j``; with ``pick="last"`` the last one, generated from the trajectory's
@@ -345,7 +370,12 @@ def select_curriculum_goals(
             ``min_t ||g_it - g_j||``), or a callable
             ``(candidate_goals, desired_goals) -> (M, K)`` returning finite costs.
         solver: see :func:`min_cost_matching`.
-        pick: ``"nearest"`` or ``"last"`` (see above).
+        pick: ``"nearest"`` or ``"last"`` (see above). With the ``"distance"`` cost,
+            ``"nearest"`` is the goal at the step that minimises the edge cost, as HGG's.
+        initial_goals: ``(K, d)`` initial achieved goals of the tasks ``desired_goals``
+            belong to; needed when ``start_weight > 0``.
+        start_weight: weight ``c`` of the initial-state term (HGG and the authors' Fetch
+            code: 3). Defaults to 0 (the mazes start from one point).
 
     Returns:
         A :class:`SelectionResult`; ``goals`` has the dtype and device of
@@ -372,6 +402,10 @@ def select_curriculum_goals(
         raise ValueError(f"pick must be one of {PICKS}, got {pick!r}.")
     _check_goal_sets(candidate_goals, desired_goals)
     costs = _edge_costs(candidate_goals, desired_goals, cost)
+    if start_weight:
+        if initial_goals is None or len(initial_goals) != len(desired_goals):
+            raise ValueError(f"start_weight={start_weight} needs initial_goals, one per desired goal.")
+        costs = costs + start_weight * start_distance(candidate_goals, initial_goals)
     match = min_cost_matching(costs, solver=solver)
     device = candidate_goals.device
     rows, cols = match.rows.to(device), match.cols.to(device)

@@ -213,7 +213,7 @@ class FetchConfig(RunConfig):
     curriculum_every_episodes: int = 50
     curriculum_goal_noise: float = 0.0
 
-    # HGG's matching cost
+    # HGG's matching cost; hgg_c also weighs DiCuRL's initial-state term (the authors' Fetch code)
     hgg_c: float = 3.0
     hgg_L: float = 5.0
 
@@ -226,6 +226,10 @@ class FetchConfig(RunConfig):
     xi_d: float = 5.0
     xi_q: float = 1.0
     xi_r: float = 1.0
+    # selection of DiCuRL's goals: "distance" (the authors' Fetch code: HGG's min_t ||g_t - g*||
+    # + hgg_c ||g_0 - a0*|| on generated goals, the goal at the minimising step) or "spread"
+    # (the mazes' Eq. 12, nearest goal)
+    selection_cost: str = "distance"
     aim_every_steps: int = 1_000
     aim_iterations: int = 10
     aim_batch_size: int = 512
@@ -240,6 +244,8 @@ class FetchConfig(RunConfig):
             raise ValueError(f"learner must be one of {FETCH_LEARNERS}, got {self.learner!r}")
         if self.env not in ("FetchPush", "FetchPickAndPlace"):
             raise ValueError(f"env must be 'FetchPush' or 'FetchPickAndPlace', got {self.env!r}")
+        if self.selection_cost not in ("distance", "spread"):
+            raise ValueError(f"selection_cost must be 'distance' or 'spread', got {self.selection_cost!r}")
 
     @property
     def method(self) -> str:

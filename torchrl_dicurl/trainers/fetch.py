@@ -106,7 +106,8 @@ def _make_proposer(cfg: FetchConfig, task: Any, diffusion: GoalDiffusion | None)
         return HGGGoalProposer(3, c=cfg.hgg_c, L=cfg.hgg_L, gamma=cfg.gamma,
                                max_distance=max_initial_distance(task), **bounds)
     if cfg.learner == "dicurl":
-        return DiffusionGoalProposer(diffusion, cost="spread", **bounds)
+        start_weight = cfg.hgg_c if cfg.selection_cost == "distance" else 0.0
+        return DiffusionGoalProposer(diffusion, cost=cfg.selection_cost, start_weight=start_weight, **bounds)
     return PassThroughGoalProposer()
 
 
@@ -175,12 +176,13 @@ def build_fetch_run(cfg: FetchConfig) -> FetchRun:
 
     goals_csv = output_dir / "curriculum_goals.csv"
     desired_sampler = _as_sampler(task.sample_desired_goals)
+    initial_sampler = _as_sampler(task.sample_initial_achieved_goals)
     if cfg.learner == "hgg":
         HGGHook(
             proposer, agent_loss, replay_buffer,
             TrajectoryPool(cfg.pool_trajectories, state_key="achieved_goal"),
             TrajectoryPool(cfg.pool_trajectories, state_key="observation"),
-            desired_sampler, _as_sampler(task.sample_initial_achieved_goals),
+            desired_sampler, initial_sampler,
             every_episodes=cfg.curriculum_every_episodes, n_desired_goals=cfg.n_desired_goals,
             goals_csv=goals_csv,
         ).register(trainer)
@@ -194,7 +196,7 @@ def build_fetch_run(cfg: FetchConfig) -> FetchRun:
             proposer, replay_buffer, TrajectoryPool(cfg.pool_trajectories), desired_sampler,
             every_episodes=cfg.curriculum_every_episodes, iterations=cfg.curriculum_iterations,
             batch_size=cfg.curriculum_batch_size, n_desired_goals=cfg.n_desired_goals,
-            goals_csv=goals_csv,
+            initial_goal_sampler=initial_sampler, goals_csv=goals_csv,
         ).register(trainer)
     evaluation = EvaluationHook(
         eval_env, actor, every_steps=cfg.eval_every_steps, episodes=cfg.eval_episodes,

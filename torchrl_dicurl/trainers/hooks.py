@@ -119,6 +119,9 @@ class CurriculumHook(TrainerHookBase):
         iterations: optimiser steps per update (authors: 300).
         batch_size: replay transitions per step (authors: 700).
         n_desired_goals: desired-goal samples matched in Eq. 12 (authors: 100).
+        initial_goal_sampler: ``n -> (n, goal_dim)`` initial achieved goals of the tasks, for
+            a proposer whose selection weighs where each task starts (Fetch: the object's
+            start, ``DiffusionGoalProposer(start_weight=...)``); ``None`` on the mazes.
         goals_csv: if given, every update appends its pool of curriculum goals to this CSV
             (``env_steps, update, goal_0, goal_1, ...``) for the curriculum plots.
 
@@ -140,6 +143,7 @@ class CurriculumHook(TrainerHookBase):
         iterations: int = 300,
         batch_size: int = 700,
         n_desired_goals: int = 100,
+        initial_goal_sampler: Callable[[int], torch.Tensor] | None = None,
         goals_csv: str | Path | None = None,
     ) -> None:
         self.loss = loss
@@ -148,6 +152,7 @@ class CurriculumHook(TrainerHookBase):
         self.replay_buffer = replay_buffer
         self.pool = pool
         self.desired_goal_sampler = desired_goal_sampler
+        self.initial_goal_sampler = initial_goal_sampler
         self.iterations = iterations
         self.batch_size = batch_size
         self.n_desired_goals = n_desired_goals
@@ -188,7 +193,11 @@ class CurriculumHook(TrainerHookBase):
             self.proposer.refresh(self.pool.final_states(last=self._period.every))
             return
         desired = torch.as_tensor(self.desired_goal_sampler(self.n_desired_goals), dtype=torch.float32)
-        self.proposer.refresh(self.pool.padded_states(), desired)
+        if self.initial_goal_sampler is None:
+            self.proposer.refresh(self.pool.padded_states(), desired)
+            return
+        initial = torch.as_tensor(self.initial_goal_sampler(self.n_desired_goals), dtype=torch.float32)
+        self.proposer.refresh(self.pool.padded_states(), desired, initial)
 
     def _record_goals(self) -> None:
         if self.goals_csv is None:
