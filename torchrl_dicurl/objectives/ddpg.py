@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.objectives import DDPGLoss
 
@@ -53,7 +54,9 @@ class ActionPenaltyDDPGLoss(DDPGLoss):
     tensor_keys: _AcceptedKeys
     default_keys = _AcceptedKeys
 
-    def __init__(self, actor_network, value_network, *, action_l2: float = 1.0, **kwargs) -> None:
+    def __init__(
+        self, actor_network: TensorDictModule, value_network: TensorDictModule, *, action_l2: float = 1.0, **kwargs
+    ) -> None:
         if action_l2 < 0:
             raise ValueError(f"action_l2 must be >= 0, got {action_l2}")
         super().__init__(actor_network, value_network, **kwargs)

@@ -29,6 +29,14 @@ class RunConfig:
     """The settings every training run has, whatever it learns: what it runs, where it writes,
     how it runs, and when it evaluates and stops. :class:`DiCuRLConfig` and
     :class:`FetchConfig` extend it and set their own defaults.
+
+    Examples:
+        >>> DiCuRLConfig(seed=3).eval_every_steps, FetchConfig(seed=3).eval_every_steps
+        (1000, 2500)
+        >>> FetchConfig(eval_episodes=0)
+        Traceback (most recent call last):
+            ...
+        ValueError: eval_episodes must be positive, got 0
     """
 
     env: str = ""
