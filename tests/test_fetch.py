@@ -32,6 +32,7 @@ TINY = dict(
     curriculum_iterations=2, curriculum_batch_size=64, aim_every_steps=100, aim_batch_size=32,
     eval_every_steps=100, eval_episodes=2, checkpoint_every_steps=100, buffer_capacity=5_000,
     progress_bar=False,
+    pool_min_displacement=0.0,  # random policies seldom move the object in 300 steps: pool every episode
 )
 
 
@@ -298,8 +299,11 @@ def test_dicurl_trains_ddpg_on_the_sparse_reward_and_resumes_normalisation(tmp_p
 @pytest.mark.parametrize("selection_cost, start_weight", [("distance", 3.0), ("spread", 0.0)])
 def test_dicurl_selection_cost_on_fetch(tmp_path, selection_cost, start_weight):
     """The authors' Fetch code: HGG's distance + 3 x start distance on generated goals."""
-    run = build_fetch_run(tiny_cfg(tmp_path, learner="dicurl", selection_cost=selection_cost))
+    run = build_fetch_run(tiny_cfg(tmp_path, learner="dicurl", selection_cost=selection_cost,
+                                   pool_min_displacement=0.02))
+    assert run.trainer._modules["curriculum"].pool.min_displacement == 0.02
     assert (run.proposer.cost, run.proposer.start_weight, run.proposer.pick) == (selection_cost, start_weight, "nearest")
+    assert FetchConfig().pool_min_displacement == 0.01  # HGG's and the authors' pool filter
     if start_weight:  # the smoke run above refreshes this proposer, which needs the tasks' starts
         with pytest.raises(ValueError, match="needs initial_goals"):
             run.proposer.refresh(torch.zeros(2, 3, 25), torch.zeros(2, 3))

@@ -187,6 +187,30 @@ def test_trajectory_pool_stitches_episodes_across_batches():
     assert restored.episodes[-1].squeeze(-1).tolist() == [9, 10]
 
 
+def test_trajectory_pool_keeps_only_episodes_whose_object_moved():
+    from tensordict import TensorDict
+
+    def batch(achieved, next_achieved, done):  # one goal coordinate per step
+        ag, next_ag = torch.tensor(achieved).unsqueeze(-1), torch.tensor(next_achieved).unsqueeze(-1)
+        return TensorDict({"observation": ag.clone(), "achieved_goal": ag,
+                           "next": {"achieved_goal": next_ag, "done": torch.tensor(done).unsqueeze(-1)}}, [len(done)])
+
+    pool = TrajectoryPool(capacity=5, min_displacement=0.01)
+    # episode 1: 0.0 -> 0.005 (untouched); episode 2: 1.0 -> 1.05, split across two batches
+    pool.extend(batch([0.0, 0.002, 1.0], [0.002, 0.005, 1.02], [False, True, False]))
+    restored = TrajectoryPool(capacity=5, min_displacement=0.01)
+    restored.load_state_dict(pool.state_dict())
+    for p in (pool, restored):
+        p.extend(batch([1.02, 1.05], [1.05, 1.05], [True, False]))
+        assert p.episodes_finished == 2  # both count for the curriculum period
+        assert [ep.squeeze(-1).tolist() for ep in p.episodes] == [pytest.approx([1.0, 1.02])]
+    with pytest.raises(KeyError, match="achieved_goal"):
+        TrajectoryPool(min_displacement=0.01).extend(
+            TensorDict({"observation": torch.zeros(2, 1), "next": {"done": torch.zeros(2, 1, dtype=torch.bool)}}, [2]))
+    with pytest.raises(ValueError, match="min_displacement"):
+        TrajectoryPool(min_displacement=-1.0)
+
+
 def test_steps_to_success_and_bad_config():
     history = [{"env_steps": 1000, "success_rate": 0.1}, {"env_steps": 2000, "success_rate": 1.0}]
     assert steps_to_success(history, 0.3) == 2000 and steps_to_success(history, 1.0) == 2000

@@ -177,11 +177,12 @@ def build_fetch_run(cfg: FetchConfig) -> FetchRun:
     goals_csv = output_dir / "curriculum_goals.csv"
     desired_sampler = _as_sampler(task.sample_desired_goals)
     initial_sampler = _as_sampler(task.sample_initial_achieved_goals)
+    moved = cfg.pool_min_displacement
     if cfg.learner == "hgg":
         HGGHook(
             proposer, agent_loss, replay_buffer,
-            TrajectoryPool(cfg.pool_trajectories, state_key="achieved_goal"),
-            TrajectoryPool(cfg.pool_trajectories, state_key="observation"),
+            TrajectoryPool(cfg.pool_trajectories, state_key="achieved_goal", min_displacement=moved),
+            TrajectoryPool(cfg.pool_trajectories, state_key="observation", min_displacement=moved),
             desired_sampler, initial_sampler,
             every_episodes=cfg.curriculum_every_episodes, n_desired_goals=cfg.n_desired_goals,
             goals_csv=goals_csv,
@@ -193,7 +194,7 @@ def build_fetch_run(cfg: FetchConfig) -> FetchRun:
         CurriculumHook(
             DiffusionGoalLoss(diffusion, agent_loss, aim_loss, xi_d=cfg.xi_d, xi_q=cfg.xi_q, xi_r=cfg.xi_r),
             torch.optim.Adam(diffusion.parameters(), lr=cfg.diffusion_lr),
-            proposer, replay_buffer, TrajectoryPool(cfg.pool_trajectories), desired_sampler,
+            proposer, replay_buffer, TrajectoryPool(cfg.pool_trajectories, min_displacement=moved), desired_sampler,
             every_episodes=cfg.curriculum_every_episodes, iterations=cfg.curriculum_iterations,
             batch_size=cfg.curriculum_batch_size, n_desired_goals=cfg.n_desired_goals,
             initial_goal_sampler=initial_sampler, goals_csv=goals_csv,

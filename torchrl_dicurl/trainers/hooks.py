@@ -288,11 +288,10 @@ class HGGHook(CurriculumHook):
         super().__init__(
             None, None, proposer, replay_buffer, pool, desired_goal_sampler,
             every_episodes=every_episodes, iterations=0, batch_size=1,
-            n_desired_goals=n_desired_goals, goals_csv=goals_csv,
+            n_desired_goals=n_desired_goals, initial_goal_sampler=initial_goal_sampler, goals_csv=goals_csv,
         )
         self.agent_loss = agent_loss
         self.observation_pool = observation_pool
-        self.initial_goal_sampler = initial_goal_sampler
 
     def extend(self, batch: TensorDictBase) -> TensorDictBase:
         """``batch_process`` op: pools the achieved goals and the observations."""

@@ -25,6 +25,11 @@ class TrajectoryPool:
         capacity: number of finished episodes kept (authors: 700).
         state_key: key of the state the diffusion model is conditioned on.
         done_key: key of the end-of-episode flag.
+        min_displacement: keep only episodes whose ``displacement_key`` moved by more than
+            this between their first and last step (HGG's and the authors' Fetch code: an
+            object that was not touched, 0.01 m, teaches the curriculum nothing). Every
+            finished episode still counts in ``episodes_finished``. Defaults to 0: keep all.
+        displacement_key: the key whose motion ``min_displacement`` measures.
 
     Examples:
         >>> import torch
@@ -48,40 +53,64 @@ class TrajectoryPool:
         *,
         state_key: NestedKey = "observation",
         done_key: NestedKey = ("next", "done"),
+        min_displacement: float = 0.0,
+        displacement_key: NestedKey = "achieved_goal",
     ) -> None:
         if capacity <= 0:
             raise ValueError(f"capacity must be positive, got {capacity}")
+        if min_displacement < 0:
+            raise ValueError(f"min_displacement must be >= 0, got {min_displacement}")
         self.capacity = capacity
         self.state_key = state_key
         self.done_key = done_key
+        self.min_displacement = min_displacement
+        self.displacement_key = displacement_key
         self.episodes: deque[torch.Tensor] = deque(maxlen=capacity)
         self.episodes_finished = 0
         self._open: dict[int, list[torch.Tensor]] = {}
+        self._open_start: dict[int, torch.Tensor] = {}  # where each open episode's displacement_key began
 
     def __len__(self) -> int:
         return len(self.episodes)
 
     def extend(self, batch: TensorDictBase) -> None:
         """Adds the states of a collected batch and closes the episodes that ended in it."""
-        for key in (self.state_key, self.done_key):
+        keys = [self.state_key, self.done_key]
+        if self.min_displacement:
+            keys += [self.displacement_key, ("next", self.displacement_key)]
+        for key in keys:
             if key not in batch.keys(include_nested=True):
                 raise KeyError(f"TrajectoryPool needs {key!r} in the collected batch")
         if batch.ndim == 1:
             batch = batch.unsqueeze(0)
         states = batch.get(self.state_key).detach().cpu()
         done = batch.get(self.done_key).reshape(*batch.batch_size).cpu()
+        moved = None
+        if self.min_displacement:
+            moved = (batch.get(self.displacement_key).cpu(), batch.get(("next", self.displacement_key)).cpu())
         for env_index in range(batch.batch_size[0]):
-            self._extend_env(env_index, states[env_index], done[env_index])
+            positions = None if moved is None else (moved[0][env_index], moved[1][env_index])
+            self._extend_env(env_index, states[env_index], done[env_index], positions)
 
-    def _extend_env(self, env_index: int, states: torch.Tensor, done: torch.Tensor) -> None:
+    def _extend_env(
+        self, env_index: int, states: torch.Tensor, done: torch.Tensor,
+        positions: tuple[torch.Tensor, torch.Tensor] | None,
+    ) -> None:
         start = 0
         for end in (done.nonzero().flatten() + 1).tolist():
             pieces = self._open.pop(env_index, []) + [states[start:end]]
-            self.episodes.append(torch.cat(pieces))
+            first = self._open_start.pop(env_index, None)
+            if positions is None or self._moved(positions[0][start] if first is None else first, positions[1][end - 1]):
+                self.episodes.append(torch.cat(pieces))
             self.episodes_finished += 1
             start = end
         if start < len(states):
             self._open.setdefault(env_index, []).append(states[start:])
+            if positions is not None:
+                self._open_start.setdefault(env_index, positions[0][start])
+
+    def _moved(self, first: torch.Tensor, last: torch.Tensor) -> bool:
+        return bool((last - first).norm() > self.min_displacement)
 
     def padded_states(self) -> torch.Tensor:
         """States of the pooled episodes as ``(M, T_max, state_dim)``.
@@ -110,9 +139,11 @@ class TrajectoryPool:
             "episodes": list(self.episodes),
             "episodes_finished": self.episodes_finished,
             "open": {k: torch.cat(v) for k, v in self._open.items()},
+            "open_start": dict(self._open_start),
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.episodes = deque(state_dict["episodes"], maxlen=self.capacity)
         self.episodes_finished = int(state_dict["episodes_finished"])
         self._open = {int(k): [v] for k, v in state_dict["open"].items()}
+        self._open_start = {int(k): v for k, v in state_dict.get("open_start", {}).items()}
