@@ -62,8 +62,8 @@ THRESHOLDS = (1.0, 0.3)
 """Success rates of Table 2 and Table 4, in that order."""
 
 METHOD_LABELS = {
-    "dicurl": "DiCuRL", "dicurl_st": "DiCuRL (s_T)", "dicurl_no_q": "DiCuRL w/o Q (xi_q=0)",
-    "dicurl_no_aim": "DiCuRL w/o AIM (xi_r=0)", "sac": "SAC", "sac_random_start": "SAC (random start)",
+    "dicurl": "DiCuRL", "dicurl_st": "DiCuRL (s_T)", "dicurl_no_q": "DiCuRL, no Q in Eq. 11 (xi_q=0)",
+    "dicurl_no_aim": "DiCuRL, no AIM in Eq. 11 (xi_r=0)", "sac": "SAC", "sac_random_start": "SAC (random start)",
 }
 
 NOT_RUN = "—"

@@ -255,12 +255,24 @@ def test_ablations_are_rows_of_their_own(tmp_path):
     text = report.read_text()
     assert "Warning" not in text  # nothing pooled: each ablation is its own method
     assert "| DiCuRL (`dicurl`) | 20,000 +- 0 |" in text
-    assert "| DiCuRL w/o Q (xi_q=0) (`dicurl_no_q`) | 40,000 +- 0 |" in text
-    assert "| DiCuRL w/o AIM (xi_r=0) (`dicurl_no_aim`) | not reached (0 of 1 seeds in 60,000 steps) |" in text
+    assert "| DiCuRL, no Q in Eq. 11 (xi_q=0) (`dicurl_no_q`) | 40,000 +- 0 |" in text
+    assert "| DiCuRL, no AIM in Eq. 11 (xi_r=0) (`dicurl_no_aim`) | not reached (0 of 1 seeds in 60,000 steps) |" in text
     assert "| SAC (`sac`) | 30,000 +- 0 |" in text  # SAC has no Eq. 11 to ablate
     with open(tmp_path / "out" / "per_seed.csv") as f:
         assert {r["run"]: r["method"] for r in csv.DictReader(f)} == {
             "full": "dicurl", "no_q": "dicurl_no_q", "no_aim": "dicurl_no_aim", "sac": "sac"}
+
+
+COMMITTED_GRIDS = sorted(p.parent for p in (REPO / "benchmarks" / "results").glob("*/runs"))
+
+
+@pytest.mark.parametrize("results", COMMITTED_GRIDS, ids=lambda p: p.name)
+def test_committed_tables_are_what_the_table_command_prints_from_the_committed_runs(results, tmp_path):
+    """A results folder with ``runs/`` (their summaries and metrics) and ``tables/``: rerunning
+    the table command on the runs gives the committed CSV tables, number for number."""
+    se.write_report([results / "runs"], tmp_path, plot=False)
+    for name in ("table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv", "per_seed.csv"):
+        assert (tmp_path / name).read_text() == (results / "tables" / name).read_text(), name
 
 
 @pytest.mark.parametrize("module", [se, tp, sys.modules["paper_numbers"]], ids=lambda m: m.__name__)
