@@ -13,17 +13,17 @@ from __future__ import annotations
 
 import hydra
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from torchrl_dicurl.trainers import DiCuRLConfig, train
-from torchrl_dicurl.trainers.dicurl import main_from_cli
+from torchrl_dicurl.trainers.dicurl import config_from_hydra, main_from_cli
 
 ConfigStore.instance().store(name="dicurl_schema", node=DiCuRLConfig)
 
 
 @hydra.main(version_base=None, config_path="config", config_name="train_dicurl")
 def main(cfg: DictConfig) -> None:
-    main_from_cli(train, DiCuRLConfig(**OmegaConf.to_container(cfg, resolve=True)))
+    main_from_cli(train, config_from_hydra(DiCuRLConfig, cfg))
 
 
 if __name__ == "__main__":

@@ -343,6 +343,21 @@ def test_aim_hook_updates_the_reward_statistics_used_by_the_replay_buffer(tmp_pa
     torch.testing.assert_close(batch["next", "reward"], expected)
 
 
+def test_multirun_jobs_without_an_output_dir_get_their_own(tmp_path):
+    """``train_dicurl.py -m seed=0,1``: two runs in two job folders, neither resuming the other."""
+    import subprocess
+    import sys
+
+    overrides = [f"{k}={v}" for k, v in TINY.items()] + ["num_threads=1", "progress_bar=false"]
+    script = Path(__file__).parents[1] / "examples" / "train_dicurl.py"
+    subprocess.run([sys.executable, str(script), "-m", "seed=0,1", "total_steps=150", *overrides,
+                    f"hydra.sweep.dir={tmp_path / 'sweep'}", "hydra.sweep.subdir=job${hydra.job.num}"],
+                   check=True, capture_output=True, timeout=300, cwd=tmp_path)
+    summaries = [json.loads((tmp_path / "sweep" / f"job{n}" / "summary.json").read_text()) for n in (0, 1)]
+    assert [(s["seed"], s["env_steps"]) for s in summaries] == [(0, 150), (1, 150)]
+    assert not (tmp_path / "outputs").exists()  # nothing went to the shared default folder
+
+
 def test_killed_training_script_resumes_from_the_interrupt(tmp_path):
     import signal
     import subprocess

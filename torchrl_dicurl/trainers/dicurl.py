@@ -375,6 +375,38 @@ def train_run(run: Any) -> dict[str, Any]:
     return summary
 
 
+def config_from_hydra(config_class: type, cfg: Any) -> Any:
+    """The run config of a Hydra job, from the example scripts' composed ``DictConfig``.
+
+    In a multirun (``-m seed=0,1,2``) every job would otherwise get the same default
+    ``output_dir`` and resume the previous job's checkpoint; a job whose ``output_dir`` was
+    left at the default writes into its own job folder (``hydra.sweep.dir/subdir``) instead.
+    An ``output_dir`` given on the command line (as ``benchmarks/sample_efficiency.py run``
+    gives one per job) is kept.
+
+    Args:
+        config_class: :class:`~torchrl_dicurl.trainers.DiCuRLConfig` or
+            :class:`~torchrl_dicurl.trainers.FetchConfig`.
+        cfg: the composed Hydra config of the job.
+
+    Returns:
+        The ``config_class`` instance.
+
+    Examples:
+        >>> config_from_hydra(DiCuRLConfig, cfg)  # inside a @hydra.main function  # doctest: +SKIP
+    """
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+    from omegaconf import OmegaConf
+
+    values = OmegaConf.to_container(cfg, resolve=True)
+    default_dir = {f.name: f.default for f in dataclasses.fields(config_class)}["output_dir"]
+    hydra_cfg = HydraConfig.get()
+    if hydra_cfg.mode == RunMode.MULTIRUN and values["output_dir"] == default_dir:
+        values["output_dir"] = hydra_cfg.runtime.output_dir
+    return config_class(**values)
+
+
 def main_from_cli(train_fn: Callable[[Any], dict[str, Any]], config: Any) -> None:
     """What the Hydra example scripts do with their config: train, log the outcome, and exit
     with status 130 after an interrupt (the checkpoint is saved; the same command resumes).
