@@ -19,14 +19,14 @@ class ActionPenaltyDDPGLoss(DDPGLoss):
     it no reason to stay away from. Everything else is ``DDPGLoss``'s; ``action_l2=0`` is
     ``DDPGLoss`` itself.
 
+    The actor's action is read from ``tensor_keys.action`` (``"action"``; ``set_keys(action=...)``
+    for another), next to ``DDPGLoss``'s own keys.
+
     Args:
         actor_network: the deterministic actor, as for ``DDPGLoss``.
         value_network: the Q network, as for ``DDPGLoss``.
         action_l2: weight of the penalty (HER / HGG: 1.0).
         **kwargs: the other ``DDPGLoss`` arguments.
-
-    The actor's action is read from ``tensor_keys.action`` (``"action"``; ``set_keys(action=...)``
-    for another), next to ``DDPGLoss``'s own keys.
 
     Examples:
         >>> from torchrl_dicurl.envs import make_env
