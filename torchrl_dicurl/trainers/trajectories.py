@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.utils import NestedKey
+from tensordict.utils import NestedKey, unravel_key
 
 
 class TrajectoryPool:
@@ -76,8 +76,9 @@ class TrajectoryPool:
     def extend(self, batch: TensorDictBase) -> None:
         """Adds the states of a collected batch and closes the episodes that ended in it."""
         keys = [self.state_key, self.done_key]
+        position_keys = (self.displacement_key, unravel_key(("next", self.displacement_key)))
         if self.min_displacement:
-            keys += [self.displacement_key, ("next", self.displacement_key)]
+            keys += position_keys
         for key in keys:
             if key not in batch.keys(include_nested=True):
                 raise KeyError(f"TrajectoryPool needs {key!r} in the collected batch")
@@ -87,7 +88,7 @@ class TrajectoryPool:
         done = batch.get(self.done_key).reshape(*batch.batch_size).cpu()
         moved = None
         if self.min_displacement:
-            moved = (batch.get(self.displacement_key).cpu(), batch.get(("next", self.displacement_key)).cpu())
+            moved = tuple(batch.get(key).cpu() for key in position_keys)
         for env_index in range(batch.batch_size[0]):
             positions = None if moved is None else (moved[0][env_index], moved[1][env_index])
             self._extend_env(env_index, states[env_index], done[env_index], positions)
