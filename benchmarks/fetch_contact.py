@@ -4,8 +4,10 @@ A success rate of 0 does not say whether the agent learned nothing or learned to
 object but not yet to push it where asked. This script loads each run's newest checkpoint
 (:func:`torchrl_dicurl.viz.runs.load_run`, nothing in the run dir is written), plays
 ``--episodes`` deterministic episodes on the task's own goals and reports, per run: how often
-the object moved by more than 1 cm, the median over episodes of the closest the gripper came to
-the object, the median final object-goal distance and the success rate.
+the object moved by more than 1 cm and how often it was lifted by more than 2 cm (picked up,
+which PickAndPlace's goals in the air need), the median over episodes of the closest the
+gripper came to the object, the median final object-goal distance and the success rate.
+Runs are named by the path given, so give the grid's ``<env>/<learner>/seed<k>`` dirs.
 
     python benchmarks/fetch_contact.py outputs/fetch/push_ddpg_her_s0 outputs/fetch/push_dicurl_s0 --episodes 20
 """
@@ -33,6 +35,9 @@ OBJECT_REL_POS = slice(6, 9)
 MOVED = 0.01
 """An object that moved by more than this (metres) was touched (HGG's pool filter)."""
 
+LIFTED = 0.02
+"""An object that rose by more than this (metres) above its start was picked up, not pushed."""
+
 
 @torch.no_grad()
 def contact_stats(run: Any, episodes: int = 20) -> dict[str, float]:
@@ -44,34 +49,39 @@ def contact_stats(run: Any, episodes: int = 20) -> dict[str, float]:
         episodes: number of test episodes.
 
     Returns:
-        ``moved`` (fraction of episodes whose object moved > 1 cm), ``closest`` (median
+        ``moved`` (fraction of episodes whose object moved > 1 cm), ``lifted`` (fraction
+        whose object rose > 2 cm above its start), ``closest`` (median
         closest gripper-object distance), ``final_distance`` (median final object-goal
         distance) and ``success_rate``.
     """
-    moved, closest, final, success = [], [], [], []
+    moved, lifted, closest, final, success = [], [], [], [], []
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(episodes):
             rollout = run.eval_env.rollout(FETCH_HORIZON, run.evaluation.policy)
             achieved = rollout["next", "achieved_goal"]
-            moved.append(float((achieved - rollout["achieved_goal"][0]).norm(dim=-1).max() > MOVED))
+            start = rollout["achieved_goal"][0]
+            moved.append(float((achieved - start).norm(dim=-1).max() > MOVED))
+            lifted.append(float((achieved[:, 2] - start[2]).max() > LIFTED))
             closest.append(rollout["next", "observation"][:, OBJECT_REL_POS].norm(dim=-1).min().item())
             distance = (achieved[-1] - rollout["desired_goal"][-1]).norm().item()
             final.append(distance)
             success.append(float(distance < run.cfg.distance_threshold))
-    return {"moved": statistics.fmean(moved), "closest": statistics.median(closest),
-            "final_distance": statistics.median(final), "success_rate": statistics.fmean(success)}
+    return {"moved": statistics.fmean(moved), "lifted": statistics.fmean(lifted),
+            "closest": statistics.median(closest), "final_distance": statistics.median(final),
+            "success_rate": statistics.fmean(success)}
 
 
 def report(run_dirs: Sequence[str | Path], episodes: int) -> str:
     """A Markdown table of :func:`contact_stats` for each run dir's newest checkpoint."""
-    lines = ["| run | env steps | object moved (> 1 cm) | closest gripper-object (median, m) "
-             "| final object-goal (median, m) | success |", "|---|---:|---:|---:|---:|---:|"]
+    lines = ["| run | env steps | object moved (> 1 cm) | object lifted (> 2 cm) "
+             "| closest gripper-object (median, m) | final object-goal (median, m) | success |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
     for run_dir in run_dirs:
         with load_run(run_dir) as run:
             stats = contact_stats(run, episodes)
             steps = run.trainer.collected_frames
-        lines.append(f"| {Path(run_dir).name} | {steps:,} | {stats['moved']:.2f} | {stats['closest']:.3f} "
-                     f"| {stats['final_distance']:.3f} | {stats['success_rate']:.2f} |")
+        lines.append(f"| {Path(run_dir).as_posix()} | {steps:,} | {stats['moved']:.2f} | {stats['lifted']:.2f} "
+                     f"| {stats['closest']:.3f} | {stats['final_distance']:.3f} | {stats['success_rate']:.2f} |")
     return "\n".join(lines)
 
 

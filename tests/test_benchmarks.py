@@ -341,8 +341,8 @@ def test_fetch_contact_reads_a_fetch_run_checkpoint(tmp_path):
         # the slice read as "object relative to gripper" is that: object position - gripper position
         torch.testing.assert_close(obs["observation"][fc.OBJECT_REL_POS], obs["achieved_goal"] - obs["observation"][:3])
         stats = fc.contact_stats(run, episodes=3)
-    assert 0.0 <= stats["moved"] <= 1.0 and 0.0 <= stats["success_rate"] <= 1.0
+    assert 0.0 <= stats["lifted"] <= stats["moved"] <= 1.0 and 0.0 <= stats["success_rate"] <= 1.0
     assert 0.0 <= stats["closest"] <= 0.25  # the hard area's object starts at most ~0.21 m from the gripper
     assert stats["final_distance"] > 0.05 or stats["success_rate"] > 0
     text = fc.report([cfg.output_dir], episodes=2)
-    assert text.splitlines()[2].startswith("| run | 300 |")
+    assert text.splitlines()[2].startswith(f"| {Path(cfg.output_dir).as_posix()} | 300 |")
