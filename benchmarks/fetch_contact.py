@@ -9,7 +9,7 @@ which PickAndPlace's goals in the air need), the median over episodes of the clo
 gripper came to the object, the median final object-goal distance and the success rate.
 Runs are named by the path given, so give the grid's ``<env>/<learner>/seed<k>`` dirs.
 
-    python benchmarks/fetch_contact.py outputs/fetch/push_ddpg_her_s0 outputs/fetch/push_dicurl_s0 --episodes 20
+    python benchmarks/fetch_contact.py outputs/fig16/FetchPush/ddpg_her/seed0 outputs/fig16/FetchPush/dicurl/seed0 --episodes 20
 """
 from __future__ import annotations
 
