@@ -22,12 +22,11 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_dicurl.envs.registration import FETCH_HORIZON
 from torchrl_dicurl.viz.runs import load_run
-
-logger = logging.getLogger(__name__)
 
 OBJECT_REL_POS = slice(6, 9)
 """The object's position relative to the gripper in gymnasium-robotics' 25-D Fetch observation."""
@@ -37,6 +36,28 @@ MOVED = 0.01
 
 LIFTED = 0.02
 """An object that rose by more than this (metres) above its start was picked up, not pushed."""
+
+
+def episode_stats(rollout: TensorDictBase, distance_threshold: float) -> dict[str, float]:
+    """What one Fetch episode did with the object.
+
+    Args:
+        rollout: one episode, as ``env.rollout`` gives it (``achieved_goal``, ``desired_goal``,
+            ``observation`` and their ``"next"`` entries, time first).
+        distance_threshold: success is the object within this of the goal at the last step.
+
+    Returns:
+        ``moved`` and ``lifted`` (1.0 when the object moved > 1 cm, rose > 2 cm above its
+        start), ``closest`` (closest gripper-object distance), ``final_distance`` (final
+        object-goal distance) and ``success``.
+    """
+    achieved = rollout["next", "achieved_goal"]
+    start = rollout["achieved_goal"][0]
+    distance = (achieved[-1] - rollout["desired_goal"][-1]).norm().item()
+    return {"moved": float((achieved - start).norm(dim=-1).max() > MOVED),
+            "lifted": float((achieved[:, 2] - start[2]).max() > LIFTED),
+            "closest": rollout["next", "observation"][:, OBJECT_REL_POS].norm(dim=-1).min().item(),
+            "final_distance": distance, "success": float(distance < distance_threshold)}
 
 
 @torch.no_grad()
@@ -54,21 +75,14 @@ def contact_stats(run: Any, episodes: int = 20) -> dict[str, float]:
         closest gripper-object distance), ``final_distance`` (median final object-goal
         distance) and ``success_rate``.
     """
-    moved, lifted, closest, final, success = [], [], [], [], []
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(episodes):
-            rollout = run.eval_env.rollout(FETCH_HORIZON, run.evaluation.policy)
-            achieved = rollout["next", "achieved_goal"]
-            start = rollout["achieved_goal"][0]
-            moved.append(float((achieved - start).norm(dim=-1).max() > MOVED))
-            lifted.append(float((achieved[:, 2] - start[2]).max() > LIFTED))
-            closest.append(rollout["next", "observation"][:, OBJECT_REL_POS].norm(dim=-1).min().item())
-            distance = (achieved[-1] - rollout["desired_goal"][-1]).norm().item()
-            final.append(distance)
-            success.append(float(distance < run.cfg.distance_threshold))
-    return {"moved": statistics.fmean(moved), "lifted": statistics.fmean(lifted),
-            "closest": statistics.median(closest), "final_distance": statistics.median(final),
-            "success_rate": statistics.fmean(success)}
+        stats = [episode_stats(run.eval_env.rollout(FETCH_HORIZON, run.evaluation.policy), run.cfg.distance_threshold)
+                 for _ in range(episodes)]
+    column = {key: [episode[key] for episode in stats] for key in stats[0]}
+    return {"moved": statistics.fmean(column["moved"]), "lifted": statistics.fmean(column["lifted"]),
+            "closest": statistics.median(column["closest"]),
+            "final_distance": statistics.median(column["final_distance"]),
+            "success_rate": statistics.fmean(column["success"])}
 
 
 def report(run_dirs: Sequence[str | Path], episodes: int) -> str:

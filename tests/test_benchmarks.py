@@ -346,3 +346,24 @@ def test_fetch_contact_reads_a_fetch_run_checkpoint(tmp_path):
     assert stats["final_distance"] > 0.05 or stats["success_rate"] > 0
     text = fc.report([cfg.output_dir], episodes=2)
     assert text.splitlines()[2].startswith(f"| {Path(cfg.output_dir).as_posix()} | 300 |")
+
+
+def test_fetch_contact_tells_a_touched_and_a_lifted_object_from_an_untouched_one():
+    import fetch_contact as fc
+
+    from torchrl_dicurl.envs import make_env
+
+    env = make_env("FetchPickAndPlace", seed=0)
+    still = env.rollout(5, lambda td: td.set("action", torch.zeros(env.action_spec.shape)))
+    start = still["achieved_goal"][0]
+    still["next", "achieved_goal"] = start.expand(5, 3).clone()  # the object never left its start
+    pushed, lifted = still.clone(), still.clone()
+    pushed["next", "achieved_goal"][-1] += torch.tensor([0.03, 0.0, 0.0])
+    lifted["next", "achieved_goal"][-1] += torch.tensor([0.0, 0.0, 0.03])
+    lifted["desired_goal"][-1] = lifted["next", "achieved_goal"][-1] + torch.tensor([0.04, 0.0, 0.0])
+    stats = [fc.episode_stats(rollout, distance_threshold=0.05) for rollout in (still, pushed, lifted)]
+    assert [(s["moved"], s["lifted"]) for s in stats] == [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]
+    assert stats[2]["success"] == 1.0 and stats[2]["final_distance"] == pytest.approx(0.04, abs=1e-6)
+    assert stats[0]["success"] == 0.0  # the hard area's goal is far from the object's start
+    gripper_to_object = (still["next", "achieved_goal"] - still["next", "observation"][:, :3]).norm(dim=-1).min()
+    assert stats[0]["closest"] == pytest.approx(gripper_to_object.item(), abs=1e-5)
