@@ -1,17 +1,20 @@
-"""Curriculum goals: selection by min-cost max-flow (Eq. 12) and the goal proposers.
+"""Curriculum teachers: the contract, one teacher a file, and Eq. 12's selection.
 
-Both sides of DiCuRL meet here: trainer hooks call a proposer's ``refresh`` (training
-side); :class:`~torchrl_dicurl.transforms.CurriculumGoalTransform` calls its ``propose``
-at every reset (collection side).
+Both sides of a curriculum meet here: the trainer's
+:class:`~torchrl_dicurl.trainers.CurriculumHook` calls a teacher's ``update`` and
+``refresh`` (training side); :class:`~torchrl_dicurl.transforms.CurriculumGoalTransform`
+calls its ``propose`` at every reset (collection side).
 """
 from __future__ import annotations
 
-from torchrl_dicurl.curriculum.proposers import (
+from torchrl_dicurl.curriculum.contract import NO_GOAL_ID, EpisodeFeedback, GoalProposer, RefreshContext
+from torchrl_dicurl.curriculum.teachers import (
     DiffusionGoalProposer,
+    DiffusionTraining,
     FinalStateGoalProposer,
-    GoalProposer,
     HGGGoalProposer,
     PassThroughGoalProposer,
+    PoolGoalProposer,
 )
 from torchrl_dicurl.curriculum.selection import (
     NETWORKX_COST_LEVELS,
@@ -27,7 +30,12 @@ from torchrl_dicurl.curriculum.selection import (
 )
 
 __all__ = [
+    "NO_GOAL_ID",
     "DiffusionGoalProposer",
+    "DiffusionTraining",
+    "EpisodeFeedback",
+    "PoolGoalProposer",
+    "RefreshContext",
     "FinalStateGoalProposer",
     "GoalProposer",
     "HGGCost",

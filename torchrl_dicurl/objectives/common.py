@@ -37,6 +37,35 @@ def get_required(loss: LossModule, tensordict: TensorDictBase, name: str) -> Ten
     return value
 
 
+def optimizer_step(loss: LossModule, optimizer: torch.optim.Optimizer, batch: TensorDictBase) -> TensorDictBase:
+    """One gradient step on the sum of the ``loss_*`` entries (TorchRL's convention).
+
+    Returns:
+        The loss module's output, detached (losses and diagnostics).
+
+    Examples:
+        >>> losses = optimizer_step(aim_loss, aim_optimizer, replay_buffer.sample(512))  # doctest: +SKIP
+    """
+    losses = loss(batch)
+    total = sum(value for key, value in losses.items() if key.startswith("loss_"))
+    optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    optimizer.step()
+    return losses.detach()
+
+
+def scalars(losses: TensorDictBase, prefix: str) -> dict[str, float]:
+    """The scalar entries of a loss output as ``{prefix/name: float}``, for loggers.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> scalars(TensorDict({"loss_x": torch.tensor(1.0), "v": torch.zeros(3)}, []), "aim")
+        {'aim/loss_x': 1.0}
+    """
+    return {f"{prefix}/{key}": float(value) for key, value in losses.items() if value.numel() == 1}
+
+
 def agent_q_value(
     agent_loss: LossModule,
     state: Tensor,

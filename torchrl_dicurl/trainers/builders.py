@@ -5,7 +5,6 @@ thing) so the training script reads as a list of parts.
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +14,7 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequ
 from torch import Tensor, nn
 from torchrl.checkpoint import Checkpoint, CheckpointRotation
 from torchrl.collectors import Collector
-from torchrl.data import HERReplayBuffer, LazyTensorStorage, ReplayBuffer, TensorSpec
+from torchrl.data import ReplayBuffer, TensorSpec
 from torchrl.envs import EnvBase
 from torchrl.modules import (
     MLP,
@@ -34,8 +33,6 @@ from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 from torchrl_dicurl.modules.normalization import FixedNormalizer, NormalizedInputs, RunningNormalizer
 from torchrl_dicurl.objectives.ddpg import ActionPenaltyDDPGLoss
 from torchrl_dicurl.trainers.hooks import DetachedOptimizationStepper
-from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
-from torchrl_dicurl.transforms.curriculum import goal_reached
 
 OBSERVATION_KEY = "observation"
 GOAL_KEY = "desired_goal"
@@ -166,68 +163,6 @@ def make_sac_loss(
     )
     loss.make_value_estimator(gamma=gamma)
     return loss, SoftUpdate(loss, tau=tau)
-
-
-class _HERReplayBuffer(HERReplayBuffer):
-    """TorchRL's HER buffer, usable once its storage is full, that can re-derive termination.
-
-    TorchRL 0.14.1 keys its episode-end cache on ``(len, last write cursor, is_full)`` and
-    compares keys with ``!=``; the cursor is a tensor, so once the storage is full (equal
-    lengths) the comparison raises "Boolean value of Tensor ... is ambiguous". The same key
-    with the cursor as a tuple compares as intended.
-
-    TorchRL relabels the goal and the reward but keeps the stored ``terminated``: a
-    transition relabelled with a goal it reaches would still bootstrap past it. Given
-    ``success_distance``, every sampled transition gets ``terminated = ||ag' - g|| <= d``
-    (for the rows HER left alone this is what the env stored, when the env ends episodes on
-    success at that distance) and ``done = terminated | truncated``.
-
-    Every sampled transition is about the goal its action was taken for, the root goal, so
-    ``("next", goal)`` is set to it: the two differ where a
-    :class:`~torchrl_dicurl.transforms.ResidualGoalTransform` handed out the next goal,
-    and the critic's target must value the next state for the goal pursued.
-
-    ``aim_reward``, if given, writes the reward of every sampled transition once, after
-    relabelling (TorchRL applies buffer transforms *before* it, so an appended transform
-    would be computed for the relabelled rows twice).
-    """
-
-    def __init__(
-        self,
-        *args: Any,
-        success_distance: float | None = None,
-        aim_reward: AIMRewardTransform | None = None,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(*args, **kwargs)
-        self.success_distance = success_distance
-        self.aim_reward = aim_reward
-
-    def _sample(self, batch_size: int) -> tuple[Any, dict]:
-        data, info = super()._sample(batch_size)
-        with data.unlock_():
-            if self.aim_reward is not None:
-                self.aim_reward(data)
-            next_goal_key = self._next_key(self.goal_key)
-            if data.get(next_goal_key, None) is not None:
-                data.set(next_goal_key, data.get(self.goal_key).clone())
-            if self.success_distance is not None:
-                _terminate_on_success(data, self.achieved_goal_key, self.goal_key, self.success_distance)
-        return data, info
-
-    def _storage_cache_key(self, storage) -> tuple:
-        length, cursor, full = super()._storage_cache_key(storage)
-        if torch.is_tensor(cursor):
-            cursor = tuple(cursor.reshape(-1).tolist())
-        return length, cursor, full
-
-
-def _terminate_on_success(data: TensorDictBase, achieved_key, goal_key, distance: float) -> None:
-    terminated = data.get(("next", "terminated"))
-    success = goal_reached(data.get(achieved_key), data.get(goal_key), distance).reshape(terminated.shape)
-    truncated = data.get(("next", "truncated"), None)
-    data.set(("next", "terminated"), success)
-    data.set(("next", "done"), success if truncated is None else success | truncated)
 
 
 def make_ddpg_networks(
@@ -394,60 +329,6 @@ def make_ddpg_loss(
         # the property's setter; nn.Module.__setattr__ would register a submodule instead
         type(loss).value_estimator.fset(loss, clipped)
     return loss, SoftUpdate(loss, eps=polyak)
-
-
-def make_her_replay_buffer(
-    reward: Callable[[TensorDictBase], torch.Tensor] | AIMRewardTransform,
-    *,
-    capacity: int = 1_000_000,
-    her_ratio: float = 0.8,
-    success_distance: float | None = None,
-    strategy: str = "future",
-) -> HERReplayBuffer:
-    """TorchRL's HER buffer (by default the "future" strategy); rewards are recomputed on relabel.
-
-    Given an :class:`~torchrl_dicurl.transforms.AIMRewardTransform`, every sampled
-    transition gets the current AIM reward, computed once after relabelling.
-
-    Args:
-        reward: reward of a relabelled transition (e.g. the sparse reward), or an
-            ``AIMRewardTransform`` that gives every sampled transition the current AIM reward.
-        capacity: number of transitions kept.
-        her_ratio: fraction of each batch relabelled with a future achieved goal.
-        success_distance: for envs that end episodes on success (the mazes): sampled
-            transitions get ``terminated`` recomputed for their (relabelled) goal, so the
-            critic stops bootstrapping where a relabelled goal is reached (the authors'
-            ``consider_done_true_in_critic``). ``None`` keeps the stored flags (Fetch).
-        strategy: where relabelled goals come from: ``"future"`` (later in the episode, as
-            HER), ``"episode"`` (anywhere in it), ``"final"`` or ``"random"``.
-
-    Returns:
-        The replay buffer.
-
-    Examples:
-        >>> rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=100)
-        >>> rb.her_ratio
-        0.8
-    """
-    is_aim = isinstance(reward, AIMRewardTransform)
-    buffer = _HERReplayBuffer(
-        stored_reward if is_aim else reward,  # the AIM reward is written after relabelling
-        her_ratio=her_ratio,
-        strategy=strategy,
-        # the goals reached *after* each step (the next achieved goals, as in the HER paper):
-        # TorchRL's default, the achieved goal before it, never offers the last one reached
-        achieved_goal_key=("next", "achieved_goal"),
-        # no default batch size: SAC, AIM and the curriculum each sample their own
-        storage=LazyTensorStorage(capacity),
-        success_distance=success_distance,
-        aim_reward=reward if is_aim else None,
-    )
-    return buffer
-
-
-def stored_reward(data: TensorDictBase) -> torch.Tensor:
-    """A HER ``reward_fn`` that keeps the stored reward (for buffers whose users read none)."""
-    return data.get(("next", "reward"))
 
 
 def make_logger(kind: str, output_dir: str, exp_name: str | None = None) -> Logger:

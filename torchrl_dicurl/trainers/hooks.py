@@ -1,13 +1,14 @@
-"""``TrainerHookBase`` hooks that turn a TorchRL ``Trainer`` running SAC into Algorithm 2.
+"""``TrainerHookBase`` hooks that turn a TorchRL ``Trainer`` into Algorithm 2.
 
 Each hook does one line of the algorithm and owns the optimiser it needs, so the
-``Trainer``'s own optimiser stays SAC's alone:
+``Trainer``'s own optimiser stays the agent's alone (the order they run in is
+:mod:`torchrl_dicurl.trainers.algorithm`):
 
-- :class:`CurriculumHook`: Algorithm 1 + Eq. 12 (train the goal diffusion, refresh the
-  proposer's pool of curriculum goals) every few finished episodes;
+- :class:`CurriculumHook`: drives any teacher on the curriculum contract -- episode
+  feedback after every batch, a refresh every ``teacher.refresh_every`` finished episodes
+  (DiCuRL: Algorithm 1 + Eq. 11-12);
 - :class:`AIMHook`: Eq. 4, a few AIM-potential steps every K env steps;
 - :class:`EvaluationHook`: lines 15-21, test rollouts on the env's true desired goal;
-- :class:`HGGHook`: HGG's curriculum (the Fetch baseline) on :class:`CurriculumHook`;
 - :class:`NormalizerHook`: running observation/goal statistics for DDPG + HER.
 """
 from __future__ import annotations
@@ -26,42 +27,11 @@ from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 from torchrl.objectives import LossModule
 from torchrl.trainers import DefaultOptimizationStepper, Trainer, TrainerHookBase
 
-from torchrl_dicurl.curriculum.proposers import FinalStateGoalProposer, GoalProposer
-from torchrl_dicurl.objectives.common import agent_q_value
-from torchrl_dicurl.trainers.trajectories import TrajectoryPool
+from torchrl_dicurl.curriculum.contract import EpisodeFeedback, GoalProposer, RefreshContext
+from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool
+from torchrl_dicurl.objectives.common import agent_q_value, optimizer_step, scalars
 
 logger = logging.getLogger(__name__)
-
-
-def sample_stored(replay_buffer: ReplayBuffer, batch_size: int) -> TensorDictBase:
-    """Uniform transitions straight from storage: no HER relabelling, no reward transform.
-
-    The diffusion loss (Eq. 10) models the states and goals the agent actually visited,
-    so it must see stored achieved goals, not relabelled ones.
-
-    Examples:
-        >>> batch = sample_stored(replay_buffer, 700)  # doctest: +SKIP
-    """
-    storage = replay_buffer.storage
-    index = torch.randint(len(storage), (batch_size,))
-    return storage[index]
-
-
-def optimizer_step(loss: LossModule, optimizer: torch.optim.Optimizer, batch: TensorDictBase) -> TensorDictBase:
-    """One gradient step on the sum of the ``loss_*`` entries (TorchRL's convention).
-
-    Returns:
-        The loss module's output, detached (losses and diagnostics).
-
-    Examples:
-        >>> losses = optimizer_step(aim_loss, aim_optimizer, replay_buffer.sample(512))  # doctest: +SKIP
-    """
-    losses = loss(batch)
-    total = sum(value for key, value in losses.items() if key.startswith("loss_"))
-    optimizer.zero_grad(set_to_none=True)
-    total.backward()
-    optimizer.step()
-    return losses.detach()
 
 
 def _truncate_csv(path: Path, keep: Callable[[dict[str, str]], bool]) -> None:
@@ -85,9 +55,9 @@ class DetachedOptimizationStepper(DefaultOptimizationStepper):
 class _Periodic:
     """Fires once every ``every`` units of a growing counter (frames or episodes)."""
 
-    def __init__(self, every: int) -> None:
+    def __init__(self, every: int, name: str = "the period") -> None:
         if every <= 0:
-            raise ValueError(f"the period must be positive, got {every}")
+            raise ValueError(f"{name} must be positive, got {every}")
         self.every = every
         self.last = 0
 
@@ -99,138 +69,149 @@ class _Periodic:
 
 
 class CurriculumHook(TrainerHookBase):
-    """Trains the goal diffusion model and refreshes the curriculum (Algorithm 2, lines 10-12).
+    """Drives a teacher on the curriculum contract from a TorchRL ``Trainer``.
 
-    Every ``every_episodes`` finished episodes it runs ``iterations`` optimiser steps of
-    :class:`~torchrl_dicurl.objectives.DiffusionGoalLoss` on replay transitions, then asks
-    the proposer for new curriculum goals from the pooled trajectories: the diffusion
-    proposer conditions on every state of the last trajectories and selects with Eq. 12;
-    the s_T proposer (Supp. B) conditions on their final states.
+    * ``batch_process``: every collected batch goes into the trajectory pool, and the
+      episodes that finished in it reach ``teacher.update`` as one
+      :class:`~torchrl_dicurl.curriculum.EpisodeFeedback` (with the agent's value
+      estimates when the teacher ``needs_values``);
+    * ``post_steps``: every ``teacher.refresh_every`` finished episodes, once
+      ``teacher.ready(ctx)``, ``teacher.refresh(ctx)`` with one
+      :class:`~torchrl_dicurl.curriculum.RefreshContext` (DiCuRL: Algorithm 2, lines 10-12).
+
+    The hook knows nothing about which teacher it drives.
 
     Args:
-        loss: the diffusion goal loss (its model is shared with ``proposer``), or ``None``
-            for a proposer that learns nothing of its own (HGG, see :class:`HGGHook`).
-        optimizer: optimiser over the diffusion model's parameters only (or ``None``).
-        proposer: the proposer used by the env's ``CurriculumGoalTransform``.
-        replay_buffer: the SAC replay buffer (read only).
-        pool: the trajectory pool fed by :meth:`extend` from collected batches.
+        teacher: the :class:`~torchrl_dicurl.curriculum.GoalProposer` behind the env's
+            ``CurriculumGoalTransform``.
+        replay_buffer: the agent's replay buffer (read only).
+        pool: the trajectory pool this hook feeds from collected batches.
         desired_goal_sampler: ``n -> (n, goal_dim)`` samples of the desired-goal distribution.
-        every_episodes: update period in finished episodes (authors: 25).
-        iterations: optimiser steps per update (authors: 300).
-        batch_size: replay transitions per step (authors: 700).
-        n_desired_goals: desired-goal samples matched in Eq. 12 (authors: 100).
-        initial_goal_sampler: ``n -> (n, goal_dim)`` initial achieved goals of the tasks, for
-            a proposer whose selection weighs where each task starts (Fetch: the object's
-            start, ``DiffusionGoalProposer(start_weight=...)``); ``None`` on the mazes.
-        goals_csv: if given, every update appends its pool of curriculum goals to this CSV
-            (``env_steps, update, goal_0, goal_1, ...``) for the curriculum plots.
+
+    Keyword Args:
+        initial_goal_sampler: ``n -> (n, goal_dim)`` initial achieved goals of the tasks
+            (Fetch: the object's start), for teachers that weigh where each task starts.
+        agent_loss: the agent's ``SACLoss`` / ``DDPGLoss``, for teachers that read its critic.
+        feedback: the tracker that builds episode feedback (default: one with the sparse
+            return's ``gamma`` 0.99).
+        goals_csv: if given, every refresh appends the teacher's ``curriculum_goals()`` to
+            this CSV (``env_steps, update, goal_0, goal_1, ...``) for the curriculum plots.
 
     Examples:
-        >>> hook = CurriculumHook(loss, optimizer, proposer, rb, pool, env.sample_desired_goals)  # doctest: +SKIP
+        >>> hook = CurriculumHook(teacher, rb, TrajectoryPool(700), env.sample_desired_goals)  # doctest: +SKIP
         >>> hook.register(trainer)  # doctest: +SKIP
     """
 
     def __init__(
         self,
-        loss: LossModule | None,
-        optimizer: torch.optim.Optimizer | None,
-        proposer: GoalProposer,
+        teacher: GoalProposer,
         replay_buffer: ReplayBuffer,
         pool: TrajectoryPool,
         desired_goal_sampler: Callable[[int], torch.Tensor],
         *,
-        every_episodes: int = 25,
-        iterations: int = 300,
-        batch_size: int = 700,
-        n_desired_goals: int = 100,
         initial_goal_sampler: Callable[[int], torch.Tensor] | None = None,
+        agent_loss: LossModule | None = None,
+        feedback: EpisodeFeedbackTracker | None = None,
         goals_csv: str | Path | None = None,
     ) -> None:
-        self.loss = loss
-        self.optimizer = optimizer
-        self.proposer = proposer
+        if teacher.needs_values and agent_loss is None:
+            raise ValueError(f"{type(teacher).__name__} needs value estimates: give CurriculumHook the agent_loss")
+        self.teacher = teacher
         self.replay_buffer = replay_buffer
         self.pool = pool
         self.desired_goal_sampler = desired_goal_sampler
         self.initial_goal_sampler = initial_goal_sampler
-        self.iterations = iterations
-        self.batch_size = batch_size
-        self.n_desired_goals = n_desired_goals
+        self.agent_loss = agent_loss
+        self.feedback = feedback if feedback is not None else EpisodeFeedbackTracker()
         self.goals_csv = Path(goals_csv) if goals_csv is not None else None
-        self._period = _Periodic(every_episodes)
+        every = teacher.refresh_every
+        self._period = _Periodic(every, f"{type(teacher).__name__}.refresh_every") if every is not None else None
         self._trainer: Trainer | None = None
+        self.env_steps = 0
         self.updates = 0
         self.last_metrics: dict[str, float] = {}
 
     def extend(self, batch: TensorDictBase) -> TensorDictBase:
-        """``batch_process`` op: pools the collected trajectories."""
+        """``batch_process`` op: pools the collected trajectories, gives the teacher feedback."""
         self.pool.extend(batch)
+        feedback = self.feedback.extend(batch)
+        if len(feedback):
+            self.last_metrics.update(self.teacher.update(self._with_values(feedback)))
         return batch
 
-    def __call__(self) -> None:
-        """``post_steps`` op: updates when enough episodes have finished since the last one."""
-        if len(self.replay_buffer) < self.batch_size or not len(self.pool):
-            return
-        if self._period.due(self.pool.episodes_finished):
-            self.update()
+    def _with_values(self, feedback: EpisodeFeedback) -> EpisodeFeedback:
+        if not self.teacher.needs_values:
+            return feedback
+        with torch.no_grad():
+            values = agent_q_value(self.agent_loss, feedback.initial_observations, feedback.goals)
+        feedback.value_estimates = values.squeeze(-1).cpu()
+        return feedback
 
-    def update(self) -> dict[str, float]:
-        """One curriculum update: ``iterations`` steps of Eq. 11, then a proposer refresh."""
+    def context(self) -> RefreshContext:
+        """What a refresh now reads."""
+        return RefreshContext(
+            replay_buffer=self.replay_buffer, pool=self.pool, desired_goal_sampler=self.desired_goal_sampler,
+            initial_goal_sampler=self.initial_goal_sampler, agent_loss=self.agent_loss,
+            env_steps=self.env_steps,
+            episodes=self.pool.episodes_finished, refreshes=self.updates,
+        )
+
+    def __call__(self) -> None:
+        """``post_steps`` op: refreshes when enough episodes have finished since the last one."""
+        self.step(self._trainer.collected_frames)
+
+    def step(self, env_steps: int) -> None:
+        """Refreshes if due (the same schedule without a ``Trainer``: plain loops call this)."""
+        self.env_steps = env_steps
+        if self._period is None:
+            return
+        ctx = self.context()
+        if self.teacher.ready(ctx) and self._period.due(self.pool.episodes_finished):
+            self.refresh(ctx)
+
+    def refresh(self, ctx: RefreshContext | None = None) -> dict[str, float]:
+        """One refresh of the teacher now, whatever the schedule."""
         start = time.perf_counter()
-        losses = {}
-        for _ in range(self.iterations if self.loss is not None else 0):
-            losses = optimizer_step(self.loss, self.optimizer, sample_stored(self.replay_buffer, self.batch_size))
-        self._refresh_proposer()
+        metrics = self.teacher.refresh(ctx if ctx is not None else self.context())
         self.updates += 1
         self._record_goals()
-        self.last_metrics = {f"curriculum/{k}": float(v) for k, v in losses.items() if v.numel() == 1}
+        self.last_metrics.update(metrics)
         self.last_metrics["curriculum/update_seconds"] = time.perf_counter() - start
         logger.debug("curriculum update %d: %s", self.updates, self.last_metrics)
         return self.last_metrics
 
-    def _refresh_proposer(self) -> None:
-        if isinstance(self.proposer, FinalStateGoalProposer):
-            self.proposer.refresh(self.pool.final_states(last=self._period.every))
-            return
-        desired = torch.as_tensor(self.desired_goal_sampler(self.n_desired_goals), dtype=torch.float32)
-        if self.initial_goal_sampler is None:
-            self.proposer.refresh(self.pool.padded_states(), desired)
-            return
-        initial = torch.as_tensor(self.initial_goal_sampler(self.n_desired_goals), dtype=torch.float32)
-        self.proposer.refresh(self.pool.padded_states(), desired, initial)
-
     def _record_goals(self) -> None:
-        if self.goals_csv is None:
+        goals = self.teacher.curriculum_goals()
+        if self.goals_csv is None or goals is None or not len(goals):
             return
-        goals = self.proposer.pool.detach().cpu().tolist()
-        steps = self._trainer.collected_frames if self._trainer is not None else -1
+        goals = goals.detach().cpu().tolist()
         new_file = not self.goals_csv.exists()
         with self.goals_csv.open("a", newline="") as f:
             writer = csv.writer(f)
             if new_file:
                 writer.writerow(["env_steps", "update", *(f"goal_{i}" for i in range(len(goals[0])))])
-            writer.writerows([steps, self.updates, *goal] for goal in goals)
+            writer.writerows([self.env_steps, self.updates, *goal] for goal in goals)
 
     def log(self, batch: TensorDictBase) -> dict[str, Any] | None:
-        """``post_steps_log`` op: reports the last update's losses once."""
+        """``post_steps_log`` op: reports the last metrics once."""
         metrics, self.last_metrics = self.last_metrics, {}
         return metrics or None
 
     def state_dict(self) -> dict[str, Any]:
         return {
-            "optimizer": self.optimizer.state_dict() if self.optimizer is not None else {},
-            "proposer": self.proposer.state_dict(),
+            "teacher": self.teacher.state_dict(),
             "pool": self.pool.state_dict(),
-            "last": self._period.last,
+            "feedback": self.feedback.state_dict(),
+            "last": self._period.last if self._period is not None else 0,
             "updates": self.updates,
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        if self.optimizer is not None:
-            self.optimizer.load_state_dict(state_dict["optimizer"])
-        self.proposer.load_state_dict(state_dict["proposer"])
+        self.teacher.load_state_dict(state_dict["teacher"])
         self.pool.load_state_dict(state_dict["pool"])
-        self._period.last = int(state_dict["last"])
+        self.feedback.load_state_dict(state_dict["feedback"])
+        if self._period is not None:
+            self._period.last = int(state_dict["last"])
         self.updates = int(state_dict["updates"])
         if self.goals_csv is not None and self.goals_csv.exists():
             # a crash after the checkpoint left rows that the resumed run will write again
@@ -242,91 +223,6 @@ class CurriculumHook(TrainerHookBase):
         trainer.register_op("post_steps", self)
         trainer.register_op("post_steps_log", self.log)
         trainer.register_module(name, self)
-
-
-class HGGHook(CurriculumHook):
-    """HGG's curriculum update (Ren et al., 2019) on the same hook machinery as DiCuRL's.
-
-    Every ``every_episodes`` finished episodes it values each pooled trajectory's achieved
-    goals from that trajectory's initial state with the agent's critic,
-    ``V_it = Q(s_i0, a_it, pi(s_i0, a_it))`` clipped to HGG's ``[-1 / (1 - gamma), 0]``,
-    samples ``n_desired_goals`` tasks (initial achieved goal, desired goal) and calls
-    :meth:`~torchrl_dicurl.curriculum.HGGGoalProposer.refresh`. Nothing is trained here.
-
-    Args:
-        proposer: the :class:`~torchrl_dicurl.curriculum.HGGGoalProposer` of the env's
-            ``CurriculumGoalTransform``.
-        agent_loss: the agent's ``DDPGLoss`` (or ``SACLoss``), read for its critic.
-        replay_buffer: the agent's replay buffer (only its size is read).
-        pool: a :class:`TrajectoryPool` of achieved goals (``state_key="achieved_goal"``).
-        observation_pool: a :class:`TrajectoryPool` of observations, fed the same batches.
-        desired_goal_sampler: ``n -> (n, goal_dim)`` desired goals.
-        initial_goal_sampler: ``n -> (n, goal_dim)`` initial achieved goals of the tasks.
-        every_episodes: update period in finished episodes (HGG: 50, one cycle).
-        n_desired_goals: tasks matched per update (HGG: 50).
-        goals_csv: as for :class:`CurriculumHook`.
-
-    Examples:
-        >>> HGGHook(proposer, ddpg_loss, rb, goal_pool, obs_pool, env.sample_desired_goals,
-        ...         env.sample_initial_achieved_goals).register(trainer)  # doctest: +SKIP
-    """
-
-    def __init__(
-        self,
-        proposer: GoalProposer,
-        agent_loss: LossModule,
-        replay_buffer: ReplayBuffer,
-        pool: TrajectoryPool,
-        observation_pool: TrajectoryPool,
-        desired_goal_sampler: Callable[[int], torch.Tensor],
-        initial_goal_sampler: Callable[[int], torch.Tensor],
-        *,
-        every_episodes: int = 50,
-        n_desired_goals: int = 50,
-        goals_csv: str | Path | None = None,
-    ) -> None:
-        super().__init__(
-            None, None, proposer, replay_buffer, pool, desired_goal_sampler,
-            every_episodes=every_episodes, iterations=0, batch_size=1,
-            n_desired_goals=n_desired_goals, initial_goal_sampler=initial_goal_sampler, goals_csv=goals_csv,
-        )
-        self.agent_loss = agent_loss
-        self.observation_pool = observation_pool
-
-    def extend(self, batch: TensorDictBase) -> TensorDictBase:
-        """``batch_process`` op: pools the achieved goals and the observations."""
-        self.observation_pool.extend(batch)
-        return super().extend(batch)
-
-    @torch.no_grad()
-    def trajectory_values(self, achieved: torch.Tensor, observations: torch.Tensor) -> torch.Tensor:
-        """``(M, T)`` clipped values of reaching each achieved goal from the initial state."""
-        initial_state = observations[:, :1].expand(*achieved.shape[:2], -1)
-        values = agent_q_value(self.agent_loss, initial_state, achieved).squeeze(-1)
-        gamma = float(getattr(self.proposer, "gamma", 0.98))
-        return values.clamp(-1.0 / (1.0 - gamma), 0.0)
-
-    def _refresh_proposer(self) -> None:
-        achieved, observations = self.pool.padded_states(), self.observation_pool.padded_states()
-        n = self.n_desired_goals
-        desired = torch.as_tensor(self.desired_goal_sampler(n), dtype=torch.float32)
-        initial = torch.as_tensor(self.initial_goal_sampler(n), dtype=torch.float32)
-        values = self.trajectory_values(achieved, observations)
-        self.proposer.refresh(achieved, values, desired, initial)
-        self._value_mean = float(values.mean())
-
-    def update(self) -> dict[str, float]:
-        """One HGG update: value the pooled trajectories, match, refill the pool."""
-        super().update()
-        self.last_metrics["curriculum/hgg_value_mean"] = self._value_mean
-        return self.last_metrics
-
-    def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "observation_pool": self.observation_pool.state_dict()}
-
-    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        super().load_state_dict(state_dict)
-        self.observation_pool.load_state_dict(state_dict["observation_pool"])
 
 
 class NormalizerHook(TrainerHookBase):
@@ -421,7 +317,7 @@ class AIMHook(TrainerHookBase):
         self.fills_buffer = fills_buffer
         self.iterations = iterations
         self.batch_size = batch_size
-        self._period = _Periodic(every_steps)
+        self._period = _Periodic(every_steps, "AIMHook every_steps")
         self._trainer: Trainer | None = None
         self.last_metrics: dict[str, float] = {}
 
@@ -432,9 +328,13 @@ class AIMHook(TrainerHookBase):
 
     def __call__(self) -> None:
         """``post_steps`` op."""
+        self.step(self._trainer.collected_frames)
+
+    def step(self, env_steps: int) -> None:
+        """Updates if due (the same schedule without a ``Trainer``: plain loops call this)."""
         if len(self.replay_buffer) < self.batch_size:
             return
-        if self._period.due(self._trainer.collected_frames):
+        if self._period.due(env_steps):
             self.update()
 
     def update(self) -> dict[str, float]:
@@ -442,7 +342,7 @@ class AIMHook(TrainerHookBase):
         self.loss.train()  # the reward statistics (mu, sigma) update in training mode only
         for _ in range(self.iterations):
             losses = optimizer_step(self.loss, self.optimizer, self.replay_buffer.sample(self.batch_size))
-        self.last_metrics = {f"aim/{k}": float(v) for k, v in losses.items() if v.numel() == 1}
+        self.last_metrics = scalars(losses, "aim")
         return self.last_metrics
 
     def log(self, batch: TensorDictBase) -> dict[str, Any] | None:
@@ -520,7 +420,7 @@ class EvaluationHook(TrainerHookBase):
         self.max_steps = max_steps
         self.csv_path = Path(csv_path) if csv_path is not None else None
         self.success_key = success_key
-        self._period = _Periodic(every_steps)
+        self._period = _Periodic(every_steps, "EvaluationHook every_steps")
         self._trainer: Trainer | None = None
         self.history: list[dict[str, float]] = []
         self.wall_clock_offset = 0.0

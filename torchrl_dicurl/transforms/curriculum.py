@@ -13,14 +13,18 @@ import contextlib
 import logging
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import Tensor
-from torchrl.data import Categorical, Composite, TensorSpec
-from torchrl_dicurl.curriculum.proposers import GoalProposer
+from torchrl.data import Categorical, Composite, TensorSpec, Unbounded
+
 from torchrl_dicurl.transforms._keyed import KeyedTransform
+
+if TYPE_CHECKING:  # the curriculum package imports this module's reward helpers
+    from torchrl_dicurl.curriculum.contract import GoalProposer
 
 logger = logging.getLogger(__name__)
 
@@ -67,7 +71,9 @@ class CurriculumGoalTransform(KeyedTransform):
 
     **At reset**, for the envs being reset (the ``"_reset"`` mask of batched envs is
     honoured), the env's own desired goal is copied to ``task_goal`` and
-    ``proposer.propose(task_goal)`` is written to ``desired_goal``. Envs that are not being
+    ``proposer.propose_with_ids(task_goal, achieved_goal)`` is written to ``desired_goal``
+    and ``curriculum_goal_id`` (the pool slot or arm the goal came from, ``-1`` for none;
+    carried through the episode, so a teacher's feedback can name the goal). Envs that are not being
     reset keep their curriculum goal; the proposer is only asked for goals of the envs
     being reset. ``is_success`` is recomputed against the new goal (``done`` stays
     ``False`` after a reset, as TorchRL requires).
@@ -168,12 +174,14 @@ class CurriculumGoalTransform(KeyedTransform):
             desired_goal: the goal the policy reads (curriculum goal while enabled).
             achieved_goal: the goal-space image of the state.
             task_goal: the env's own desired goal.
+            goal_id: where the curriculum goal came from (``-1``: nowhere in particular).
             reward, success, terminated, truncated, done: the entries recomputed.
         """
 
         desired_goal: NestedKey = "desired_goal"
         achieved_goal: NestedKey = "achieved_goal"
         task_goal: NestedKey = "task_goal"
+        goal_id: NestedKey = "curriculum_goal_id"
         reward: NestedKey = "reward"
         success: NestedKey = "is_success"
         terminated: NestedKey = "terminated"
@@ -212,7 +220,7 @@ class CurriculumGoalTransform(KeyedTransform):
     # ------------------------------------------------------------------ configuration
     def _keys_changed(self) -> None:
         self.in_keys = [self._keys.achieved_goal, self._keys.desired_goal]
-        self.out_keys = [self._keys.desired_goal, self._keys.task_goal]
+        self.out_keys = [self._keys.desired_goal, self._keys.task_goal, self._keys.goal_id]
 
     @contextlib.contextmanager
     def disabled(self) -> Iterator[CurriculumGoalTransform]:
@@ -239,16 +247,20 @@ class CurriculumGoalTransform(KeyedTransform):
         keys = self._keys
         env_goal = _require(tensordict_reset, keys.desired_goal, "reset")
         tensordict_reset.set(keys.task_goal, env_goal.clone())
-        goal = env_goal
+        achieved = _require(tensordict_reset, keys.achieved_goal, "reset")
+        goal, goal_id = env_goal, self._no_goal_ids(env_goal)
         if self.enabled:
             reset = self._reset_mask(tensordict, tensordict_reset.batch_size)
-            current = tensordict.get(keys.desired_goal, None) if tensordict is not None else None
-            goal = self._propose(env_goal, reset, current)
+            goal, goal_id = self._propose(env_goal, achieved, reset, tensordict)
             tensordict_reset.set(keys.desired_goal, goal)
+        tensordict_reset.set(keys.goal_id, goal_id)
         if self.enabled or keys.success not in tensordict_reset.keys(True, True):
-            achieved = _require(tensordict_reset, keys.achieved_goal, "reset")
             self._write_success(tensordict_reset, self._success(achieved, goal))
         return tensordict_reset
+
+    @staticmethod
+    def _no_goal_ids(env_goal: Tensor) -> Tensor:
+        return torch.full((*env_goal.shape[:-1], 1), -1, dtype=torch.long, device=env_goal.device)
 
     def _reset_on_native_autoreset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
@@ -268,25 +280,32 @@ class CurriculumGoalTransform(KeyedTransform):
         # "_reset" is shaped like "done", (*batch, 1); reduce the trailing dims.
         return reset.reshape(*batch_size, -1).any(-1)
 
-    def _propose(self, env_goal: Tensor, reset: Tensor, current: Tensor | None) -> Tensor:
-        """Curriculum goals for the reset envs; the others keep ``current`` if known."""
-        goal_dim = env_goal.shape[-1]
-        task_goal = env_goal.reshape(-1, goal_dim)
-        keep = env_goal if current is None else current
-        goal = keep.reshape(-1, goal_dim).to(env_goal).clone()
+    def _propose(
+        self, env_goal: Tensor, achieved: Tensor, reset: Tensor, tensordict: TensorDictBase | None
+    ) -> tuple[Tensor, Tensor]:
+        """Curriculum goals and ids for the reset envs; the others keep their current ones."""
+        keys, goal_dim = self._keys, env_goal.shape[-1]
+        current = tensordict.get(keys.desired_goal, None) if tensordict is not None else None
+        current_id = tensordict.get(keys.goal_id, None) if tensordict is not None else None
+        goal = (env_goal if current is None else current).reshape(-1, goal_dim).to(env_goal).clone()
+        goal_id = (self._no_goal_ids(env_goal) if current_id is None else current_id).reshape(-1).clone()
         mask = reset.reshape(-1).to(env_goal.device)
         n_reset = int(mask.sum())
         if n_reset:
-            proposed = self.proposer.propose(task_goal[mask])
+            task_goal, achieved_goal = env_goal.reshape(-1, goal_dim)[mask], achieved.reshape(-1, goal_dim)[mask]
+            proposed, ids = self.proposer.propose_with_ids(task_goal, achieved_goal)
             _check_proposed(proposed, (n_reset, goal_dim), self.proposer)
             goal[mask] = proposed.to(goal)
-        return goal.reshape(env_goal.shape)
+            goal_id[mask] = ids.reshape(-1).to(goal_id)
+        return goal.reshape(env_goal.shape), goal_id.reshape(*env_goal.shape[:-1], 1)
 
     # ------------------------------------------------------------------ step
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         keys = self._keys
         env_goal = _require(next_tensordict, keys.desired_goal, "next")
         next_tensordict.set(keys.task_goal, env_goal.clone())
+        goal_id = tensordict.get(keys.goal_id, None) if self.enabled else None
+        next_tensordict.set(keys.goal_id, self._no_goal_ids(env_goal) if goal_id is None else goal_id.clone())
         if not self.enabled:
             if keys.success not in next_tensordict.keys(True, True):
                 achieved = _require(next_tensordict, keys.achieved_goal, "next")
@@ -341,11 +360,12 @@ class CurriculumGoalTransform(KeyedTransform):
 
     # ------------------------------------------------------------------ specs
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        """Adds ``task_goal`` (a copy of the desired-goal spec) and, if absent, ``is_success``."""
+        """Adds ``task_goal`` (a copy of the desired-goal spec), the goal id and, if absent, ``is_success``."""
         keys = self._keys
         goal_spec = _require_spec(observation_spec, keys.desired_goal)
         _require_spec(observation_spec, keys.achieved_goal)
         observation_spec[keys.task_goal] = goal_spec.clone()
+        observation_spec[keys.goal_id] = _goal_id_spec(observation_spec.shape, goal_spec.device)
         if keys.success not in observation_spec.keys(True, True):
             observation_spec[keys.success] = Categorical(
                 2,
@@ -356,9 +376,10 @@ class CurriculumGoalTransform(KeyedTransform):
         return observation_spec
 
     def transform_input_spec(self, input_spec: Composite) -> Composite:
-        """Registers ``desired_goal`` as state, so batched envs pass ``g_c`` to each step."""
+        """Registers ``desired_goal`` and its id as state, so batched envs pass them to each step."""
         goal_spec = _require_spec(self.parent.full_observation_spec, self._keys.desired_goal)
-        return add_state_specs(input_spec, {self._keys.desired_goal: goal_spec})
+        id_spec = _goal_id_spec(input_spec.shape, goal_spec.device)
+        return add_state_specs(input_spec, {self._keys.desired_goal: goal_spec, self._keys.goal_id: id_spec})
 
     # ------------------------------------------------------------------ offline use
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -389,6 +410,10 @@ def add_state_specs(input_spec: Composite, specs: dict[NestedKey, TensorSpec]) -
         state_spec[key] = spec.clone()
     input_spec["full_state_spec"] = state_spec
     return input_spec
+
+
+def _goal_id_spec(batch_shape: torch.Size, device: torch.device | None) -> Unbounded:
+    return Unbounded(shape=(*batch_shape, 1), dtype=torch.long, device=device)
 
 
 def _require(tensordict: TensorDictBase, key: NestedKey, where: str) -> Tensor:

@@ -1,9 +1,10 @@
 """A pool of the most recent complete trajectories, fed from collector batches.
 
-DiCuRL's proposer conditions the diffusion model on the states of the last 700
-trajectories (one candidate per trajectory in Eq. 12), and the s_T strategy on their final
-states. The replay buffer holds the same data, but not grouped by episode; this pool keeps
-the grouping as episodes finish, so a curriculum update needs no search through storage.
+DiCuRL's teacher conditions the diffusion model on the states of the last 700
+trajectories (one candidate per trajectory in Eq. 12), the s_T strategy on their final
+states, and HGG matches their achieved goals. The replay buffer holds the same data, but
+not grouped by episode; this pool keeps the grouping as episodes finish, so a curriculum
+refresh needs no search through storage.
 """
 from __future__ import annotations
 
@@ -16,14 +17,17 @@ from tensordict.utils import NestedKey, unravel_key
 
 
 class TrajectoryPool:
-    """Keeps the states of the last ``capacity`` finished episodes.
+    """Keeps the states (and any other keys) of the last ``capacity`` finished episodes.
 
     Feed it every collected batch (``[T]`` for one env or ``[n_envs, T]`` for a batched
     env, time last) with :meth:`extend`; episodes that span batches are stitched together.
 
     Args:
         capacity: number of finished episodes kept (authors: 700).
-        state_key: key of the state the diffusion model is conditioned on.
+        state_key: key of the state the diffusion model is conditioned on; the default key
+            of :meth:`padded_states` and :meth:`final_states`.
+        extra_keys: further keys kept per episode, read with ``padded_states(key)`` (HGG's
+            achieved goals beside the observations).
         done_key: key of the end-of-episode flag.
         min_displacement: keep only episodes whose ``displacement_key`` moved by more than
             this between their first and last step (HGG's and the authors' Fetch code: an
@@ -57,6 +61,7 @@ class TrajectoryPool:
         capacity: int = 700,
         *,
         state_key: NestedKey = "observation",
+        extra_keys: tuple[NestedKey, ...] = (),
         done_key: NestedKey = ("next", "done"),
         min_displacement: float = 0.0,
         displacement_key: NestedKey = "achieved_goal",
@@ -68,13 +73,15 @@ class TrajectoryPool:
             raise ValueError(f"min_displacement must be >= 0, got {min_displacement}")
         self.capacity = capacity
         self.state_key = state_key
+        self.keys = (state_key, *(k for k in extra_keys if k != state_key))
         self.done_key = done_key
         self.min_displacement = min_displacement
         self.displacement_key = displacement_key
         self.repeat_to_capacity = repeat_to_capacity
-        self.episodes: deque[torch.Tensor] = deque(maxlen=capacity)
+        # one dict per pooled episode: key -> (T, *shape)
+        self.episodes: deque[dict[NestedKey, torch.Tensor]] = deque(maxlen=capacity)
         self.episodes_finished = 0
-        self._open: dict[int, list[torch.Tensor]] = {}
+        self._open: dict[int, list[dict[NestedKey, torch.Tensor]]] = {}
         self._open_start: dict[int, torch.Tensor] = {}  # where each open episode's displacement_key began
 
     def __len__(self) -> int:
@@ -82,7 +89,7 @@ class TrajectoryPool:
 
     def extend(self, batch: TensorDictBase) -> None:
         """Adds the states of a collected batch and closes the episodes that ended in it."""
-        keys = [self.state_key, self.done_key]
+        keys = [*self.keys, self.done_key]
         position_keys = (self.displacement_key, unravel_key(("next", self.displacement_key)))
         if self.min_displacement:
             keys += position_keys
@@ -91,37 +98,37 @@ class TrajectoryPool:
                 raise KeyError(f"TrajectoryPool needs {key!r} in the collected batch")
         if batch.ndim == 1:
             batch = batch.unsqueeze(0)
-        states = batch.get(self.state_key).detach().cpu()
+        states = {key: batch.get(key).detach().cpu() for key in self.keys}
         done = batch.get(self.done_key).reshape(*batch.batch_size).cpu()
         moved = None
         if self.min_displacement:
             moved = tuple(batch.get(key).cpu() for key in position_keys)
         for env_index in range(batch.batch_size[0]):
             positions = None if moved is None else (moved[0][env_index], moved[1][env_index])
-            self._extend_env(env_index, states[env_index], done[env_index], positions)
+            self._extend_env(env_index, {k: v[env_index] for k, v in states.items()}, done[env_index], positions)
 
     def _extend_env(
-        self, env_index: int, states: torch.Tensor, done: torch.Tensor,
+        self, env_index: int, states: dict[NestedKey, torch.Tensor], done: torch.Tensor,
         positions: tuple[torch.Tensor, torch.Tensor] | None,
     ) -> None:
         start = 0
         for end in (done.nonzero().flatten() + 1).tolist():
-            pieces = self._open.pop(env_index, []) + [states[start:end]]
+            pieces = self._open.pop(env_index, []) + [_slice(states, start, end)]
             first = self._open_start.pop(env_index, None)
             if positions is None or self._moved(positions[0][start] if first is None else first, positions[1][end - 1]):
-                self.episodes.append(torch.cat(pieces))
+                self.episodes.append({key: torch.cat([p[key] for p in pieces]) for key in self.keys})
             self.episodes_finished += 1
             start = end
-        if start < len(states):
-            self._open.setdefault(env_index, []).append(states[start:])
+        if start < len(done):
+            self._open.setdefault(env_index, []).append(_slice(states, start, len(done)))
             if positions is not None:
                 self._open_start.setdefault(env_index, positions[0][start])
 
     def _moved(self, first: torch.Tensor, last: torch.Tensor) -> bool:
         return bool((last - first).norm() > self.min_displacement)
 
-    def padded_states(self) -> torch.Tensor:
-        """States of the pooled episodes as ``(M, T_max, state_dim)``.
+    def padded_states(self, key: NestedKey | None = None) -> torch.Tensor:
+        """States (``key``: another kept key) of the pooled episodes as ``(M, T_max, dim)``.
 
         Shorter episodes (those that ended on success) are padded by repeating their
         last state, which keeps every candidate the same size for Eq. 12. With
@@ -129,32 +136,44 @@ class TrajectoryPool:
         """
         if not self.episodes:
             raise RuntimeError("TrajectoryPool is empty: no episode has finished yet")
-        horizon = max(len(ep) for ep in self.episodes)
+        episodes = [ep[self._key(key)] for ep in self.episodes]
+        horizon = max(len(ep) for ep in episodes)
         padded = torch.stack([
             torch.cat([ep, ep[-1:].expand(horizon - len(ep), *ep.shape[1:])])
-            for ep in self.episodes
+            for ep in episodes
         ])
         if self.repeat_to_capacity:
             padded = padded[torch.arange(self.capacity) % len(padded)]
         return padded
 
-    def final_states(self, last: int | None = None) -> torch.Tensor:
+    def final_states(self, last: int | None = None, key: NestedKey | None = None) -> torch.Tensor:
         """Final states ``s_T`` of the pooled (or the ``last`` few) episodes, ``(M, state_dim)``."""
         if not self.episodes:
             raise RuntimeError("TrajectoryPool is empty: no episode has finished yet")
         episodes = list(self.episodes)[-last:] if last else self.episodes
-        return torch.stack([ep[-1] for ep in episodes])
+        return torch.stack([ep[self._key(key)][-1] for ep in episodes])
+
+    def _key(self, key: NestedKey | None) -> NestedKey:
+        key = self.state_key if key is None else key
+        if key not in self.keys:
+            raise KeyError(f"TrajectoryPool keeps {self.keys}, not {key!r}; pass it in extra_keys")
+        return key
 
     def state_dict(self) -> dict[str, Any]:
         return {
             "episodes": list(self.episodes),
             "episodes_finished": self.episodes_finished,
-            "open": {k: torch.cat(v) for k, v in self._open.items()},
+            "open": {env: {key: torch.cat([p[key] for p in pieces]) for key in self.keys}
+                     for env, pieces in self._open.items()},
             "open_start": dict(self._open_start),
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.episodes = deque(state_dict["episodes"], maxlen=self.capacity)
         self.episodes_finished = int(state_dict["episodes_finished"])
-        self._open = {int(k): [v] for k, v in state_dict["open"].items()}
+        self._open = {int(env): [pieces] for env, pieces in state_dict["open"].items()}
         self._open_start = {int(k): v for k, v in state_dict.get("open_start", {}).items()}
+
+
+def _slice(states: dict[NestedKey, torch.Tensor], start: int, end: int) -> dict[NestedKey, torch.Tensor]:
+    return {key: value[start:end] for key, value in states.items()}

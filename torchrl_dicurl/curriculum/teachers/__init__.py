@@ -1,0 +1,16 @@
+"""One teacher a file, each on the contract of :mod:`torchrl_dicurl.curriculum.contract`."""
+from __future__ import annotations
+
+from torchrl_dicurl.curriculum.teachers.dicurl import DiffusionGoalProposer, DiffusionTraining, FinalStateGoalProposer
+from torchrl_dicurl.curriculum.teachers.hgg import HGGGoalProposer
+from torchrl_dicurl.curriculum.teachers.passthrough import PassThroughGoalProposer
+from torchrl_dicurl.curriculum.teachers.pool import PoolGoalProposer
+
+__all__ = [
+    "DiffusionGoalProposer",
+    "DiffusionTraining",
+    "FinalStateGoalProposer",
+    "HGGGoalProposer",
+    "PassThroughGoalProposer",
+    "PoolGoalProposer",
+]
