@@ -116,6 +116,7 @@ class PointMazeEnv(GoalEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / TIMESTEP))}
+    distance_threshold = SUCCESS_DISTANCE  # the success radius, named as gymnasium-robotics' GoalEnvs name it
 
     def __init__(
         self,

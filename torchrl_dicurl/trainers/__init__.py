@@ -1,6 +1,46 @@
-"""Algorithm 2 on TorchRL's ``Trainer``: hooks, the assembler and the run loop."""
+"""Algorithm 2 on TorchRL's ``Trainer``: the config, one assembler, the hooks and the run loop.
+
+* :mod:`~torchrl_dicurl.trainers.algorithm` -- Algorithm 2 line by line, and the order its hooks run in;
+* :mod:`~torchrl_dicurl.trainers.config` -- :class:`TrainConfig`, nested by concern, and
+  :func:`compose_config` over the Hydra config groups;
+* :mod:`~torchrl_dicurl.trainers.assemble` -- :func:`build_run`, one assembler for mazes and Fetch;
+* :mod:`~torchrl_dicurl.trainers.hooks` -- the ``TrainerHookBase`` hooks;
+* :mod:`~torchrl_dicurl.trainers.runner` -- :func:`train`: resume, train, summarise.
+"""
 from __future__ import annotations
 
+from torchrl_dicurl.trainers.algorithm import Algorithm2Hooks, register_algorithm2
+from torchrl_dicurl.trainers.assemble import METHOD_TEACHERS, Run, build_run
+from torchrl_dicurl.trainers.config import (
+    METHODS,
+    AgentConfig,
+    CurriculumConfig,
+    EnvConfig,
+    TrainConfig,
+    compose_config,
+)
 from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, DetachedOptimizationStepper, EvaluationHook, NormalizerHook
+from torchrl_dicurl.trainers.runner import steps_to_success, summarize, train, train_run
 
-__all__ = ["AIMHook", "CurriculumHook", "DetachedOptimizationStepper", "EvaluationHook", "NormalizerHook"]
+__all__ = [
+    "AIMHook",
+    "AgentConfig",
+    "Algorithm2Hooks",
+    "CurriculumConfig",
+    "CurriculumHook",
+    "DetachedOptimizationStepper",
+    "EnvConfig",
+    "EvaluationHook",
+    "METHODS",
+    "METHOD_TEACHERS",
+    "NormalizerHook",
+    "Run",
+    "TrainConfig",
+    "build_run",
+    "compose_config",
+    "register_algorithm2",
+    "steps_to_success",
+    "summarize",
+    "train",
+    "train_run",
+]

@@ -363,23 +363,20 @@ def make_trainer(
     replay_buffer: ReplayBuffer,
     output_dir: Path,
     checkpoint: Checkpoint,
-    *,
-    target_update: str = "step",
 ) -> Trainer:
     """TorchRL's ``Trainer`` for an off-policy agent with a replay buffer and target nets.
 
-    One optimiser (Adam, ``cfg.lr``) over ``loss``; ``optim_steps_per_batch =
+    One optimiser (Adam, ``cfg.agent.lr``) over ``loss``; ``optim_steps_per_batch =
     frames_per_batch * updates_per_step``; each optimisation batch is sampled from
-    ``replay_buffer`` (``cfg.batch_size``), every collected batch is stored in it, and the
-    target networks are soft-updated after each optimisation step (``target_update="step"``:
-    SAC, as the authors) or once per collected batch, after its optimisation steps
-    (``"batch"``: HER / HGG's DDPG, one update per episode). Checkpoints go to
-    ``output_dir/checkpoints`` every ``cfg.checkpoint_every_steps`` env steps, logs to
-    ``output_dir/logs``.
+    ``replay_buffer`` (``cfg.agent.batch_size``), every collected batch is stored in it, and
+    the target networks are soft-updated after each optimisation step
+    (``cfg.agent.target_update="step"``: SAC, as the authors) or once per collected batch,
+    after its optimisation steps (``"batch"``: HER / HGG's DDPG, one update per episode).
+    Checkpoints go to ``output_dir/checkpoints`` every ``cfg.checkpoint_every_steps`` env
+    steps, logs to ``output_dir/logs``.
 
     Args:
-        cfg: a run config with ``total_steps``, ``frames_per_batch``, ``updates_per_step``,
-            ``lr``, ``batch_size``, ``logger``, ``progress_bar``, ``checkpoint_every_steps``.
+        cfg: a :class:`~torchrl_dicurl.trainers.TrainConfig`.
         collector: the collector (``total_frames=-1``: the Trainer stops at
             ``cfg.total_steps``, also after a resume).
         loss: the agent's loss.
@@ -387,23 +384,22 @@ def make_trainer(
         replay_buffer: the agent's replay buffer.
         output_dir: the run's output directory.
         checkpoint: what the checkpoint holds beyond the trainer's own modules.
-        target_update: ``"step"`` or ``"batch"``, when ``target_updater`` steps.
 
     Returns:
-        The trainer; hooks are registered on it afterwards.
+        The trainer; hooks are registered on it afterwards
+        (:func:`~torchrl_dicurl.trainers.algorithm.register_algorithm2`).
 
     Examples:
         >>> trainer = make_trainer(cfg, collector, loss, updater, rb, out, Checkpoint())  # doctest: +SKIP
     """
-    if target_update not in TARGET_UPDATE_STAGES:
-        raise ValueError(f"target_update must be one of {tuple(TARGET_UPDATE_STAGES)}, got {target_update!r}")
+    agent = cfg.agent
     trainer = Trainer(
         collector=collector,
         total_frames=cfg.total_steps,
         frame_skip=1,
-        optim_steps_per_batch=max(1, round(cfg.frames_per_batch * cfg.updates_per_step)),
+        optim_steps_per_batch=max(1, round(agent.frames_per_batch * agent.updates_per_step)),
         loss_module=loss,
-        optimizer=torch.optim.Adam(loss.parameters(), lr=cfg.lr),
+        optimizer=torch.optim.Adam(loss.parameters(), lr=agent.lr),
         optimization_stepper=DetachedOptimizationStepper(),
         logger=make_logger(cfg.logger, str(output_dir), exp_name="logs"),
         progress_bar=cfg.progress_bar,
@@ -413,9 +409,9 @@ def make_trainer(
         checkpoint_rotation=CheckpointRotation(Path(output_dir) / "checkpoints", keep_last=1),
     )
     # ReplayBufferTrainer.register would also add a priority update this uniform buffer lacks
-    replay_hook = ReplayBufferTrainer(replay_buffer, batch_size=cfg.batch_size)
+    replay_hook = ReplayBufferTrainer(replay_buffer, batch_size=agent.batch_size)
     trainer.register_op("batch_process", replay_hook.extend)
     trainer.register_op("process_optim_batch", replay_hook.sample)
     trainer.register_module("replay_buffer", replay_hook)
-    trainer.register_op(TARGET_UPDATE_STAGES[target_update], TargetNetUpdaterHook(target_updater))
+    trainer.register_op(TARGET_UPDATE_STAGES[agent.target_update], TargetNetUpdaterHook(target_updater))
     return trainer

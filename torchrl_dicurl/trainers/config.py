@@ -1,269 +1,370 @@
-"""Configuration of a DiCuRL training run (paper Algorithm 2).
+"""Configuration of a training run (paper Algorithm 2), nested by concern.
 
-One dataclass holds every setting with the authors' value as its default (see
-``shared/REFERENCE.md``, "DiCuRL as the authors ran it"). The Hydra example script registers
-it as a structured config, so ``python examples/train_dicurl.py env=PointNMaze seed=3`` works
-without a second copy of the defaults in YAML.
+:class:`TrainConfig` holds the run settings at its top level (``seed=``, ``total_steps=``,
+``output_dir=``, ``method=`` ...) and one node per concern: :class:`EnvConfig` (``env.*``),
+:class:`AgentConfig` (``agent.*``: SAC or DDPG + HER, replay, HER) and
+:class:`CurriculumConfig` (``curriculum.*``: the teacher, the goal diffusion, Eq. 11-12, the
+AIM potential, residual goals). The dataclass defaults are DiCuRL's on the point mazes with
+the authors' sizes; the Hydra config groups in ``torchrl_dicurl/configs/`` (``env=``,
+``agent=``, ``curriculum=``) hold the differences of each maze and of the Fetch tasks as data,
+and :func:`compose_config` composes them for code, as the example scripts do for the
+command line.
 """
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any
 
 from torchrl.data.replay_buffers.her import HindsightStrategy
 
 from torchrl_dicurl.curriculum.selection import PICKS
 from torchrl_dicurl.envs.registration import FETCH_GOAL_AREAS
 
-METHODS = ("dicurl", "dicurl_st", "sac", "sac_random_start")
-"""Training variants: DiCuRL, its s_T strategy (Supp. B), plain SAC from the fixed start,
-plain SAC from a random feasible start (Fig. 5). The ablations of Fig. 4 are
-``method=dicurl xi_q=0`` (no Q) and ``method=dicurl xi_r=0`` (no AIM)."""
-
+METHODS = ("dicurl", "dicurl_st", "hgg", "sac", "sac_random_start", "ddpg_her")
+"""Training variants, each a teacher (see :data:`~torchrl_dicurl.trainers.assemble.METHOD_TEACHERS`):
+DiCuRL, its s_T strategy (Supp. B), HGG (Fetch), and no curriculum -- ``sac`` / ``ddpg_her``
+from the fixed start and ``sac_random_start`` from a random feasible start (Fig. 5). The
+ablations of Fig. 4 are ``method=dicurl curriculum.xi_q=0`` (no Q) and ``curriculum.xi_r=0``
+(no AIM)."""
 
 CURRICULUM_AIM_GOALS = {"pursued": "desired_goal", "task": "task_goal"}
-"""``curriculum_aim_goal`` -> the replay key ``DiffusionGoalLoss`` reads the AIM term's goal from."""
+"""``curriculum.aim_goal`` -> the replay key ``DiffusionGoalLoss`` reads the AIM term's goal from."""
+
+AGENTS = ("sac", "ddpg")
+EVAL_SUCCESS = ("any", "final")
 
 
 @dataclass
-class RunConfig:
-    """The settings every training run has, whatever it learns: what it runs, where it writes,
-    how it runs, and when it evaluates and stops. :class:`DiCuRLConfig` and
-    :class:`FetchConfig` extend it and set their own defaults.
+class EnvConfig:
+    """The task: which env, how it is built and how its success is judged.
 
-    Examples:
-        >>> DiCuRLConfig(seed=3).eval_every_steps, FetchConfig(seed=3).eval_every_steps
-        (1000, 2500)
-        >>> FetchConfig(eval_episodes=0)
-        Traceback (most recent call last):
-            ...
-        ValueError: eval_episodes must be positive, got 0
+    Attributes:
+        name: a :func:`~torchrl_dicurl.envs.make_env` name (``PointUMaze``, ``FetchPush``, ...).
+        kwargs: further ``make_env`` arguments.
+        goal_area: Fetch only: ``"hard"`` (the paper's) or ``"standard"`` (gymnasium-robotics').
+        eval_success: ``"any"`` (mazes: the goal reached at any step) or ``"final"`` (Fetch,
+            as HER / HGG report it: the object at the goal at the last step).
+        terminate_on_success: the task ends an episode at its goal (the mazes; the replay
+            buffer then re-derives termination for relabelled goals). Fetch tasks are
+            continuing: only the time limit ends an episode.
     """
 
-    env: str = ""
-    seed: int = 0
-    total_steps: int = 100_000
-    output_dir: str = "outputs/run"
-    device: str = "cpu"
-    num_threads: int | None = None  # torch intra-op threads; 1 lets seeds run side by side
-    progress_bar: bool = True
-    logger: str = "csv"  # csv | tensorboard | wandb
-    checkpoint_every_steps: int = 5_000
-    resume: bool = True
-    eval_every_steps: int = 1_000
-    eval_episodes: int = 10
-    stop_at_success: float | None = None  # e.g. 1.0: end the run at the first such evaluation
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    name: str = "PointUMaze"
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    goal_area: str = "hard"
+    eval_success: str = "any"
+    terminate_on_success: bool = True
 
-    positive_fields: ClassVar[tuple[str, ...]] = ("total_steps", "eval_every_steps", "eval_episodes")
-    """Fields that ``__post_init__`` requires to be > 0; subclasses add their own."""
+    @property
+    def is_fetch(self) -> bool:
+        """Whether this is one of the Fetch tasks (they take ``goal_area``)."""
+        return self.name.startswith("Fetch")
 
-    def __post_init__(self) -> None:
-        if self.logger not in ("csv", "tensorboard", "wandb"):
-            raise ValueError(f"logger must be 'csv', 'tensorboard' or 'wandb', got {self.logger!r}")
-        for name in self.positive_fields:
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+    def make_kwargs(self) -> dict[str, Any]:
+        """The ``make_env`` keyword arguments."""
+        return {**self.kwargs, "goal_area": self.goal_area} if self.is_fetch else dict(self.kwargs)
 
 
 @dataclass
-class DiCuRLConfig(RunConfig):
-    """All settings of one maze run. Defaults follow the authors' maze runs.
+class AgentConfig:
+    """The learner: SAC (mazes, the authors' 3 x 512) or DDPG + HER (Fetch, HER / HGG's 3 x 256).
 
-    Attributes are grouped by the part of Algorithm 2 they configure; each one is a Hydra
-    override of the same name (``total_steps=200000``). The run, evaluation and stopping
-    settings are :class:`RunConfig`'s (evaluation: 10 deterministic episodes on the true
-    desired goal every 1000 steps).
+    Attributes:
+        algorithm: ``"sac"`` or ``"ddpg"``.
+        hidden_dim, num_layers: the actor's and critics' ReLU MLPs.
+        batch_size, lr, gamma: the agent's optimisation.
+        tau: SAC's soft target rate (per update).
+        polyak: DDPG's target decay (once per collected batch, ``target_update="batch"``).
+        target_update: ``"step"`` (after each update) or ``"batch"`` (after each batch's updates).
+        alpha_init, alpha_min, alpha_max: SAC's temperature, clamped as the authors'.
+        scale_inputs: SAC sees positions and goals scaled by the goal box, as the authors.
+        init_random_steps: uniform-random steps before the policy acts.
+        frames_per_batch: env steps per collected batch.
+        updates_per_step: agent updates per env step.
+        buffer_capacity, her_ratio: the HER replay buffer.
+        reward: SAC's replay reward, ``"aim"`` (Sec. 3.3) or ``"sparse"``.
+        noise_std, random_eps: DDPG's exploration (HER's Gaussian noise and random actions).
+        normalizer_clip: DDPG's running input normalisation clip.
+        clip_target: DDPG's critic targets clipped to ``[-1 / (1 - gamma), 0]``.
+        action_l2: DDPG's penalty on the actor's squared actions (HER / HGG: 1).
     """
 
-    # run (the other run settings: RunConfig)
-    env: str = "PointUMaze"
-    method: str = "dicurl"
-    output_dir: str = "outputs/dicurl"
-    positive_fields = (*RunConfig.positive_fields, "batch_size", "frames_per_batch")
-
-    # SAC (actor and twin critics 3 x 512 ReLU, one update per env step)
+    algorithm: str = "sac"
     hidden_dim: int = 512
     num_layers: int = 3
-    scale_inputs: bool = True  # SAC and AIM see positions and goals scaled by the maze box, as the authors
     batch_size: int = 512
     lr: float = 1e-4
     gamma: float = 0.99
     tau: float = 0.01
+    polyak: float = 0.95
+    target_update: str = "step"
     alpha_init: float = 0.3
-    alpha_min: float = 0.001  # the learned temperature is clamped to [alpha_min, alpha_max], as the authors
+    alpha_min: float = 0.001
     alpha_max: float = 0.5
+    scale_inputs: bool = True
     init_random_steps: int = 2_000
     frames_per_batch: int = 100
     updates_per_step: float = 1.0
     buffer_capacity: int = 1_000_000
     her_ratio: float = 0.8
-    reward: str = "aim"  # aim | sparse
-
-    # AIM potential (Eq. 4)
-    aim_every_steps: int = 1_000
-    aim_iterations: int = 10
-    aim_batch_size: int = 512
-    aim_lr: float = 1e-4
-    aim_lambda: float | None = None  # None: 25, or 50 on PointSpiralMaze
-    aim_reward_normalization: str = "max"  # max (authors, rewards <= 0) | mean
-    aim_her_strategy: str = "future"  # where the AIM's relabelled goals come from: future | episode
-    aim_buffer_capacity: int | None = None  # recent transitions the AIM trains on; None: 10k (20k Spiral); 0: SAC's buffer
-
-    # goal diffusion (Eq. 5-11) and selection (Eq. 12)
-    diffusion_steps: int = 10
-    denoiser_hidden_dim: int = 256
-    diffusion_lr: float = 3e-4
-    curriculum_every_episodes: int = 25
-    curriculum_iterations: int = 300
-    curriculum_batch_size: int = 700
-    pool_trajectories: int = 700
-    n_desired_goals: int = 100
-    curriculum_goal_noise: float = 0.5
-    selection_cost: str = "spread"  # spread | distance
-    # which goal of a matched trajectory's generated set enters the pool (authors: last)
-    selection_pick: str = "last"  # last (from the trajectory's last state) | nearest (to the desired goal)
-    # the goal g of the AIM term r(g_0, g) in Eq. 11 (authors: pursued)
-    curriculum_aim_goal: str = "pursued"  # pursued (the goal of the stored transition) | task (the env's goal)
-    xi_d: float = 1.0
-    xi_q: float = 10.0
-    xi_r: float = 1.0
-
-    # residual goals (the authors' code, from OUTPACE; not in the paper): a reached training goal
-    # is replaced by one within +-residual_goal_noise of where the agent stands, redrawn every
-    # residual_goal_every steps, and the episode runs to its time limit
-    residual_goals: bool = True
-    residual_goal_noise: float = 2.5
-    residual_goal_every: int = 10
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
-        if self.reward not in ("aim", "sparse"):
-            raise ValueError(f"reward must be 'aim' or 'sparse', got {self.reward!r}")
-        strategies = [strategy.value for strategy in HindsightStrategy]
-        if self.aim_her_strategy not in strategies:
-            raise ValueError(f"aim_her_strategy must be one of {strategies}, got {self.aim_her_strategy!r}")
-        if self.selection_pick not in PICKS:
-            raise ValueError(f"selection_pick must be one of {PICKS}, got {self.selection_pick!r}")
-        if self.curriculum_aim_goal not in CURRICULUM_AIM_GOALS:
-            raise ValueError(
-                f"curriculum_aim_goal must be one of {tuple(CURRICULUM_AIM_GOALS)}, got {self.curriculum_aim_goal!r}"
-            )
-        if not 0 < self.alpha_min <= self.alpha_max:
-            raise ValueError(f"need 0 < alpha_min <= alpha_max, got {self.alpha_min} and {self.alpha_max}")
-
-    @property
-    def uses_curriculum(self) -> bool:
-        """Whether a diffusion proposer rewrites the training goals."""
-        return self.method in ("dicurl", "dicurl_st")
-
-    @property
-    def resolved_aim_buffer_capacity(self) -> int:
-        """The AIM's own buffer of recent transitions: the authors kept 20,000 on the spiral
-        maze, 10,000 elsewhere (0: the AIM samples SAC's whole buffer)."""
-        if self.aim_buffer_capacity is not None:
-            return self.aim_buffer_capacity
-        return 20_000 if "Spiral" in self.env else 10_000
-
-    @property
-    def resolved_aim_lambda(self) -> float:
-        """The AIM smoothness weight: the authors used 50 on the spiral maze, 25 elsewhere."""
-        if self.aim_lambda is not None:
-            return self.aim_lambda
-        return 50.0 if "Spiral" in self.env else 25.0
-
-
-FETCH_LEARNERS = ("ddpg_her", "hgg", "dicurl")
-"""Fetch learners (paper Supp. E, Fig. 16): DDPG + HER on the desired goal, HGG's curriculum,
-DiCuRL's diffusion curriculum; all train DDPG + HER on the sparse reward."""
+    reward: str = "aim"
+    noise_std: float = 0.2
+    random_eps: float = 0.3
+    normalizer_clip: float = 5.0
+    clip_target: bool = True
+    action_l2: float = 1.0
 
 
 @dataclass
-class FetchConfig(RunConfig):
-    """All settings of one Fetch run (Supp. E). Defaults follow REFERENCE.md / HGG's code.
+class CurriculumConfig:
+    """The teacher's settings: schedule and pool, goal diffusion (Eq. 5-11), selection (Eq. 12),
+    HGG's cost, the AIM potential (Eq. 4) and residual goals.
 
-    Each attribute is a Hydra override of the same name (``learner=hgg env=FetchPickAndPlace``).
-    The run, evaluation and stopping settings are :class:`RunConfig`'s; evaluation is the
-    object's success at the goal at the last step, as HER / HGG measure it.
+    Attributes:
+        every_episodes: finished episodes between refreshes (authors: 25; HGG: 50).
+        iterations, batch_size: Eq. 11 steps per refresh and stored transitions per step
+            (authors: 300 and 700).
+        pool_trajectories: finished episodes the pool keeps (authors: 700; HGG: 1,000).
+        pool_min_displacement: pool only episodes whose achieved goal moved by more (Fetch: 1 cm).
+        pool_repeat_to_capacity: HGG's ``pad()`` of a small pool.
+        n_desired_goals: ``K``, desired goals matched per refresh (authors: 100; HGG: 50).
+        goal_noise: std of the noise added to picked pool goals (authors: 0.5; Fetch: 0).
+        selection_cost: ``"spread"`` (Eq. 12) or ``"distance"`` (the authors' Fetch code).
+        selection_pick: the goal of a matched set that enters the pool, ``"last"`` (authors)
+            or ``"nearest"``.
+        start_weight: weight of the tasks' initial-state term in DiCuRL's selection (Fetch: 3).
+        aim_goal: the goal of the AIM term in Eq. 11, ``"pursued"`` (authors) or ``"task"``.
+        xi_d, xi_q, xi_r: Eq. 11's weights (mazes 1 / 10 / 1; Fetch 5 / 1 / 1).
+        diffusion_steps, denoiser_hidden_dim, diffusion_lr: the goal diffusion model.
+        hgg_c, hgg_L: HGG's initial-state weight and Lipschitz constant.
+        aim_every_steps, aim_iterations, aim_batch_size, aim_lr: the AIM schedule (Alg. 2, l. 14).
+        aim_lambda: the AIM smoothness weight (25; 50 on PointSpiralMaze).
+        aim_reward_normalization: ``"max"`` (authors) or ``"mean"``.
+        aim_her_strategy: where the AIM's relabelled goals come from.
+        aim_buffer_capacity: recent transitions the AIM trains on (10k; 20k Spiral; 0: the
+            agent's buffer).
+        aim_goal_noise, aim_smoothness_margin: ``AIMLoss``'s goal jitter and smoothness margin.
+        residual_goals: the authors' residual goals (from OUTPACE; not in the paper): a reached
+            training goal is replaced by one within ``residual_goal_noise`` of where the agent
+            stands, redrawn every ``residual_goal_every`` steps, and the episode runs on.
     """
 
-    # run (the other run settings: RunConfig)
-    env: str = "FetchPush"
-    goal_area: str = "hard"  # the paper's; "standard": gymnasium-robotics' own (a learner check)
-    learner: str = "ddpg_her"
-    output_dir: str = "outputs/fetch"
-    checkpoint_every_steps: int = 10_000
-    eval_every_steps: int = 2_500
-    positive_fields = (*RunConfig.positive_fields, "batch_size", "frames_per_batch")
-
-    # DDPG + HER (actor and critic 3 x 256 ReLU; 50-step episodes)
-    hidden_dim: int = 256
-    num_layers: int = 3
-    lr: float = 1e-3
-    gamma: float = 0.98
-    polyak: float = 0.95  # target update once per collected episode, after its updates (HGG)
-    batch_size: int = 256
-    frames_per_batch: int = 50  # one episode per collection
-    updates_per_step: float = 0.4  # HGG: 20 batches per 50-step episode
-    init_random_steps: int = 0
-    buffer_capacity: int = 1_000_000
-    her_ratio: float = 0.8
-    noise_std: float = 0.2  # Gaussian action noise (HER / HGG)
-    random_eps: float = 0.3  # probability of a uniformly random action (HER / HGG)
-    normalizer_clip: float = 5.0
-    clip_target: bool = True  # critic targets clipped to [-1 / (1 - gamma), 0] (HER's clip_return)
-    action_l2: float = 1.0  # HER / HGG's penalty on the actor's squared actions
-    distance_threshold: float = 0.05  # sparse reward -(d > 0.05)
-
-    # curriculum (shared by HGG and DiCuRL)
-    pool_trajectories: int = 1_000
-    pool_min_displacement: float = 0.01  # pool only episodes that moved the object (HGG, authors)
-    pool_repeat_to_capacity: bool = True  # HGG's pad(): a small pool is repeated, so all 50 tasks are matched
-    n_desired_goals: int = 50
-    curriculum_every_episodes: int = 50
-    curriculum_goal_noise: float = 0.0
-
-    # HGG's matching cost; hgg_c also weighs DiCuRL's initial-state term (the authors' Fetch code)
-    hgg_c: float = 3.0
-    hgg_L: float = 5.0
-
-    # DiCuRL: goal diffusion (Eq. 11 weights for Fetch) and the AIM potential
+    every_episodes: int = 25
+    iterations: int = 300
+    batch_size: int = 700
+    pool_trajectories: int = 700
+    pool_min_displacement: float = 0.0
+    pool_repeat_to_capacity: bool = False
+    n_desired_goals: int = 100
+    goal_noise: float = 0.5
+    selection_cost: str = "spread"
+    selection_pick: str = "last"
+    start_weight: float = 0.0
+    aim_goal: str = "pursued"
+    xi_d: float = 1.0
+    xi_q: float = 10.0
+    xi_r: float = 1.0
     diffusion_steps: int = 10
     denoiser_hidden_dim: int = 256
     diffusion_lr: float = 3e-4
-    curriculum_iterations: int = 300
-    curriculum_batch_size: int = 700
-    xi_d: float = 5.0
-    xi_q: float = 1.0
-    xi_r: float = 1.0
-    # selection of DiCuRL's goals: "distance" (the authors' Fetch code: HGG's min_t ||g_t - g*||
-    # + hgg_c ||g_0 - a0*|| on generated goals, the goal at the minimising step) or "spread"
-    # (the mazes' Eq. 12, nearest goal)
-    selection_cost: str = "distance"
+    hgg_c: float = 3.0
+    hgg_L: float = 5.0
     aim_every_steps: int = 1_000
     aim_iterations: int = 10
     aim_batch_size: int = 512
     aim_lr: float = 1e-4
     aim_lambda: float = 25.0
-    aim_goal_noise: float = 0.01  # jitter of the desired goal in Eq. 4 (metres)
-    aim_smoothness_margin: float = 0.05  # at most one step's object displacement
+    aim_reward_normalization: str = "max"
+    aim_her_strategy: str = "future"
+    aim_buffer_capacity: int = 10_000
+    aim_goal_noise: float = 0.1
+    aim_smoothness_margin: float = 0.1
+    residual_goals: bool = True
+    residual_goal_noise: float = 2.5
+    residual_goal_every: int = 10
+
+
+@dataclass
+class TrainConfig:
+    """All settings of one run: the run's own at the top level, one node per concern.
+
+    Every attribute is a Hydra override (``seed=3``, ``agent.hidden_dim=256``,
+    ``curriculum.xi_q=0``); ``env=``, ``agent=`` and ``curriculum=`` select a config group
+    option. The run is refused with every bad setting named before anything is built.
+
+    Attributes:
+        method: the teacher (:data:`METHODS`).
+        seed, total_steps, output_dir, device: the run.
+        num_threads: torch intra-op threads (1 lets seeds run side by side).
+        progress_bar, logger: ``logger`` is ``"csv"``, ``"tensorboard"`` or ``"wandb"``.
+        checkpoint_every_steps, resume: checkpointing.
+        eval_every_steps, eval_episodes: deterministic test episodes on the true desired goal.
+        stop_at_success: end the run at the first evaluation reaching it (e.g. 1.0).
+
+    Examples:
+        >>> cfg = TrainConfig(seed=3)
+        >>> cfg.env.name, cfg.agent.algorithm, cfg.curriculum.xi_q
+        ('PointUMaze', 'sac', 10.0)
+        >>> TrainConfig(eval_episodes=0)
+        Traceback (most recent call last):
+            ...
+        ValueError: eval_episodes must be positive, got 0
+    """
+
+    method: str = "dicurl"
+    seed: int = 0
+    total_steps: int = 100_000
+    output_dir: str = "outputs/dicurl"
+    device: str = "cpu"
+    num_threads: int | None = None
+    progress_bar: bool = True
+    logger: str = "csv"
+    checkpoint_every_steps: int = 5_000
+    resume: bool = True
+    eval_every_steps: int = 1_000
+    eval_episodes: int = 10
+    stop_at_success: float | None = None
+    env: EnvConfig = field(default_factory=EnvConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
 
     def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.learner not in FETCH_LEARNERS:
-            raise ValueError(f"learner must be one of {FETCH_LEARNERS}, got {self.learner!r}")
-        if self.env not in ("FetchPush", "FetchPickAndPlace"):
-            raise ValueError(f"env must be 'FetchPush' or 'FetchPickAndPlace', got {self.env!r}")
-        if self.goal_area not in FETCH_GOAL_AREAS:
-            raise ValueError(f"goal_area must be one of {FETCH_GOAL_AREAS}, got {self.goal_area!r}")
-        if "goal_area" in self.env_kwargs:  # the field names the task in summaries and tables
-            raise ValueError("set goal_area as a FetchConfig field, not through env_kwargs")
-        if self.selection_cost not in ("distance", "spread"):
-            raise ValueError(f"selection_cost must be 'distance' or 'spread', got {self.selection_cost!r}")
+        for name, node in (("env", EnvConfig), ("agent", AgentConfig), ("curriculum", CurriculumConfig)):
+            if isinstance(getattr(self, name), dict):  # e.g. TrainConfig(**json.load(...)["config"])
+                setattr(self, name, node(**getattr(self, name)))
+        validate(self)
 
     @property
-    def method(self) -> str:
-        """The learner, under the name the run summaries use."""
-        return self.learner
+    def uses_curriculum(self) -> bool:
+        """Whether a teacher other than the task goal rewrites the training goals."""
+        return self.method in ("dicurl", "dicurl_st", "hgg")
+
+    @property
+    def uses_diffusion(self) -> bool:
+        """Whether the teacher is DiCuRL's (a goal diffusion model and the AIM potential)."""
+        return self.method in ("dicurl", "dicurl_st")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings as plain nested dicts (``summary.json``'s ``config``)."""
+        return dataclasses.asdict(self)
+
+
+def _positive(cfg: TrainConfig) -> dict[str, float]:
+    a, c = cfg.agent, cfg.curriculum
+    return {
+        "total_steps": cfg.total_steps, "eval_every_steps": cfg.eval_every_steps, "eval_episodes": cfg.eval_episodes,
+        "checkpoint_every_steps": cfg.checkpoint_every_steps, "agent.hidden_dim": a.hidden_dim,
+        "agent.num_layers": a.num_layers, "agent.batch_size": a.batch_size, "agent.lr": a.lr,
+        "agent.frames_per_batch": a.frames_per_batch, "agent.updates_per_step": a.updates_per_step,
+        "agent.buffer_capacity": a.buffer_capacity, "curriculum.every_episodes": c.every_episodes,
+        "curriculum.batch_size": c.batch_size, "curriculum.pool_trajectories": c.pool_trajectories,
+        "curriculum.n_desired_goals": c.n_desired_goals, "curriculum.diffusion_steps": c.diffusion_steps,
+        "curriculum.denoiser_hidden_dim": c.denoiser_hidden_dim, "curriculum.diffusion_lr": c.diffusion_lr,
+        "curriculum.aim_every_steps": c.aim_every_steps, "curriculum.aim_batch_size": c.aim_batch_size,
+        "curriculum.aim_lr": c.aim_lr, "curriculum.residual_goal_every": c.residual_goal_every,
+        "curriculum.hgg_L": c.hgg_L,
+    }
+
+
+def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
+    return {
+        "method": (cfg.method, METHODS),
+        "logger": (cfg.logger, ("csv", "tensorboard", "wandb")),
+        "env.goal_area": (cfg.env.goal_area, FETCH_GOAL_AREAS),
+        "env.eval_success": (cfg.env.eval_success, EVAL_SUCCESS),
+        "agent.algorithm": (cfg.agent.algorithm, AGENTS),
+        "agent.target_update": (cfg.agent.target_update, ("step", "batch")),
+        "agent.reward": (cfg.agent.reward, ("aim", "sparse")),
+        "curriculum.selection_cost": (cfg.curriculum.selection_cost, ("spread", "distance")),
+        "curriculum.selection_pick": (cfg.curriculum.selection_pick, PICKS),
+        "curriculum.aim_goal": (cfg.curriculum.aim_goal, tuple(CURRICULUM_AIM_GOALS)),
+        "curriculum.aim_reward_normalization": (cfg.curriculum.aim_reward_normalization, ("max", "mean")),
+        "curriculum.aim_her_strategy": (cfg.curriculum.aim_her_strategy, tuple(s.value for s in HindsightStrategy)),
+    }
+
+
+def _unit_interval(cfg: TrainConfig) -> dict[str, float]:
+    a = cfg.agent
+    return {"agent.gamma": a.gamma, "agent.tau": a.tau, "agent.polyak": a.polyak, "agent.her_ratio": a.her_ratio,
+            "agent.random_eps": a.random_eps, **({} if cfg.stop_at_success is None else
+                                                 {"stop_at_success": cfg.stop_at_success})}
+
+
+def _non_negative(cfg: TrainConfig) -> dict[str, float]:
+    a, c = cfg.agent, cfg.curriculum
+    return {
+        "agent.init_random_steps": a.init_random_steps, "agent.noise_std": a.noise_std, "agent.action_l2": a.action_l2,
+        "curriculum.iterations": c.iterations, "curriculum.goal_noise": c.goal_noise,
+        "curriculum.pool_min_displacement": c.pool_min_displacement, "curriculum.start_weight": c.start_weight,
+        "curriculum.xi_d": c.xi_d, "curriculum.xi_q": c.xi_q, "curriculum.xi_r": c.xi_r, "curriculum.hgg_c": c.hgg_c,
+        "curriculum.aim_iterations": c.aim_iterations, "curriculum.aim_lambda": c.aim_lambda,
+        "curriculum.aim_buffer_capacity": c.aim_buffer_capacity, "curriculum.aim_goal_noise": c.aim_goal_noise,
+        "curriculum.aim_smoothness_margin": c.aim_smoothness_margin,
+        "curriculum.residual_goal_noise": c.residual_goal_noise,
+    }
+
+
+def validate(cfg: TrainConfig) -> None:
+    """Refuses every bad setting by name, with its allowed range, before anything is built.
+
+    Raises:
+        ValueError: naming each bad setting (several at once if there are several).
+    """
+    errors = [f"{name} must be positive, got {value}" for name, value in _positive(cfg).items() if not value > 0]
+    errors += [f"{name} must be >= 0, got {value}" for name, value in _non_negative(cfg).items() if not value >= 0]
+    errors += [f"{name} must be in [0, 1], got {value}" for name, value in _unit_interval(cfg).items()
+               if not 0 <= value <= 1]
+    errors += [f"{name} must be one of {tuple(allowed)}, got {value!r}" for name, (value, allowed) in _choices(cfg).items()
+               if value not in allowed]
+    if not 0 < cfg.agent.alpha_min <= cfg.agent.alpha_max:
+        errors.append(f"need 0 < agent.alpha_min <= agent.alpha_max, got {cfg.agent.alpha_min} and {cfg.agent.alpha_max}")
+    if cfg.method == "hgg" and cfg.agent.algorithm != "ddpg":
+        errors.append("method=hgg values trajectories with DDPG's critic: use agent=ddpg_her (train_fetch.py)")
+    if "goal_area" in cfg.env.kwargs:  # the field names the task in summaries and tables
+        errors.append("set env.goal_area, not env.kwargs.goal_area")
+    if errors:
+        raise ValueError("; ".join(errors))
+
+
+def compose_config(config_name: str = "train_dicurl", overrides: Sequence[str] = ()) -> TrainConfig:
+    """The :class:`TrainConfig` an example script would run, from Hydra overrides.
+
+    Composes ``torchrl_dicurl/configs/<config_name>.yaml`` with its config groups, exactly
+    as ``examples/train_dicurl.py`` / ``examples/train_fetch.py`` do for their command line.
+
+    Args:
+        config_name: ``"train_dicurl"`` (the mazes) or ``"train_fetch"`` (the Fetch tasks).
+        overrides: Hydra overrides, e.g. ``["env=PointSpiralMaze", "seed=3"]``.
+
+    Returns:
+        The validated config.
+
+    Examples:
+        >>> cfg = compose_config("train_dicurl", ["env=PointSpiralMaze", "curriculum.xi_q=0"])
+        >>> cfg.env.name, cfg.curriculum.aim_lambda, cfg.curriculum.xi_q
+        ('PointSpiralMaze', 50.0, 0.0)
+        >>> compose_config("train_fetch").agent.algorithm
+        'ddpg'
+    """
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    register_schema()
+    if GlobalHydra.instance().is_initialized():  # e.g. called inside a Hydra app
+        cfg = compose(config_name=config_name, overrides=list(overrides))
+    else:
+        with initialize_config_module("torchrl_dicurl.configs", version_base=None):
+            cfg = compose(config_name=config_name, overrides=list(overrides))
+    values = OmegaConf.to_container(cfg, resolve=True)
+    values.pop("hydra", None)
+    return TrainConfig(**values)
+
+
+def register_schema() -> None:
+    """Registers :class:`TrainConfig` with Hydra's ConfigStore as ``train_schema``."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="train_schema", node=TrainConfig)

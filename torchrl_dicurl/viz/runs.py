@@ -6,7 +6,6 @@ curriculum methods, ``curriculum_goals.csv``.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import tempfile
@@ -18,16 +17,15 @@ from typing import Any
 
 from torchrl.checkpoint import CheckpointRotation
 
-from torchrl_dicurl.envs.registration import FETCH_TASKS
-from torchrl_dicurl.trainers.config import DiCuRLConfig, FetchConfig, RunConfig
-from torchrl_dicurl.trainers.dicurl import DiCuRLRun, build_run
-from torchrl_dicurl.trainers.fetch import FetchRun, build_fetch_run
+from torchrl_dicurl.trainers.assemble import Run, build_run
+from torchrl_dicurl.trainers.config import TrainConfig
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
     "NotARunDirError",
     "check_run_dir",
+    "config_value",
     "group_runs",
     "latest_checkpoint",
     "load_run",
@@ -97,18 +95,38 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
     return CheckpointRotation(checkpoints, keep_last=1).latest()
 
 
-def _config(summary: dict[str, Any], output_dir: str, device: str) -> RunConfig:
-    config_class = FetchConfig if summary["env"] in FETCH_TASKS else DiCuRLConfig
-    known = {field.name for field in dataclasses.fields(config_class)}
-    unknown = sorted(set(summary["config"]) - known)
-    if unknown:
-        logger.warning("ignoring config fields this version does not know: %s", unknown)
-    values = {k: v for k, v in summary["config"].items() if k in known}
-    return config_class(**{**values, "output_dir": output_dir, "device": device, "progress_bar": False})
+def _config(summary: dict[str, Any], output_dir: str, device: str) -> TrainConfig:
+    values = summary["config"]
+    if not isinstance(values.get("env"), dict):
+        raise NotARunDirError(
+            "this run's summary.json holds the flat config of an older version of the library; "
+            "its modules cannot be rebuilt (its metrics and curriculum CSVs still plot)"
+        )
+    return TrainConfig(**{**values, "output_dir": output_dir, "device": device, "progress_bar": False})
+
+
+def config_value(summary: dict[str, Any], path: str, default: Any = None) -> Any:
+    """A setting of a run's ``config``, by its nested path (``"curriculum.xi_q"``).
+
+    Runs written before the config was nested hold it flat; the last part of the path
+    (``"xi_q"``) finds the setting there.
+
+    Examples:
+        >>> config_value({"config": {"curriculum": {"xi_q": 0.0}}}, "curriculum.xi_q")
+        0.0
+        >>> config_value({"config": {"xi_q": 0.0}}, "curriculum.xi_q")  # an older, flat config
+        0.0
+    """
+    node: Any = summary.get("config", {})
+    for part in path.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return summary.get("config", {}).get(path.rsplit(".", 1)[-1], default)
+        node = node[part]
+    return node
 
 
 @contextmanager
-def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[DiCuRLRun | FetchRun]:
+def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[Run]:
     """Rebuilds a run (maze or Fetch) from its ``summary.json`` and loads its newest checkpoint.
 
     The run is built in a scratch directory and the checkpoint is read from ``run_dir``,
@@ -122,8 +140,7 @@ def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[DiCuRLRun | F
         device: where to build the modules. Defaults to ``"cpu"``.
 
     Yields:
-        The :class:`~torchrl_dicurl.trainers.DiCuRLRun` (a maze run) or
-        :class:`~torchrl_dicurl.trainers.FetchRun` with trained modules (``run.diffusion``,
+        The :class:`~torchrl_dicurl.trainers.Run` with trained modules (``run.diffusion``,
         ``run.aim_loss``, ``run.trainer.loss_module``, ...).
 
     Raises:
@@ -139,13 +156,13 @@ def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[DiCuRLRun | F
         raise NotARunDirError(f"{run_dir} has no checkpoints/checkpoint-* folder to load modules from")
     with tempfile.TemporaryDirectory(prefix="dicurl-viz-") as scratch:
         cfg = _config(summary, scratch, device)
-        run = build_fetch_run(cfg) if isinstance(cfg, FetchConfig) else build_run(cfg)
+        run = build_run(cfg)
         run.trainer.load_from_file(checkpoint)
         logger.info("loaded %s at %d env steps", checkpoint, run.trainer.collected_frames)
         yield run
 
 
-ABLATIONS = {"xi_q": "no_q", "xi_r": "no_aim"}
+ABLATIONS = {"curriculum.xi_q": "no_q", "curriculum.xi_r": "no_aim"}
 """Eq. 11 weight -> suffix of :func:`run_method` when a curriculum run sets it to 0."""
 
 
@@ -156,15 +173,15 @@ def run_method(summary: dict[str, Any]) -> str:
     not DiCuRL, so plots and tables keep it apart; the SAC baselines have no Eq. 11.
 
     Examples:
-        >>> run_method({"method": "dicurl", "config": {"xi_q": 0.0, "xi_r": 1.0}})
+        >>> run_method({"method": "dicurl", "config": {"curriculum": {"xi_q": 0.0, "xi_r": 1.0}}})
         'dicurl_no_q'
         >>> run_method({"method": "sac", "config": {"xi_q": 0.0}})
         'sac'
     """
-    method, config = summary["method"], summary.get("config", {})
+    method = summary["method"]
     if not method.startswith("dicurl"):
         return method
-    return "_".join([method, *(suffix for key, suffix in ABLATIONS.items() if config.get(key) == 0)])
+    return "_".join([method, *(suffix for key, suffix in ABLATIONS.items() if config_value(summary, key) == 0)])
 
 
 def run_env(summary: dict[str, Any]) -> str:
@@ -174,12 +191,12 @@ def run_env(summary: dict[str, Any]) -> str:
     areas) solves another task than the paper's harder one, so plots and tables keep it apart.
 
     Examples:
-        >>> run_env({"env": "FetchPush", "config": {"goal_area": "standard"}})
+        >>> run_env({"env": "FetchPush", "config": {"env": {"goal_area": "standard"}}})
         'FetchPush (standard area)'
-        >>> run_env({"env": "FetchPush", "config": {"goal_area": "hard"}})
+        >>> run_env({"env": "FetchPush", "config": {"goal_area": "hard"}})  # an older, flat config
         'FetchPush'
     """
-    standard = summary.get("config", {}).get("goal_area") == "standard"
+    standard = config_value(summary, "env.goal_area") == "standard"
     return f"{summary['env']} (standard area)" if standard else summary["env"]
 
 

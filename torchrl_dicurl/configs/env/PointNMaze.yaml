@@ -1,0 +1,2 @@
+# the paper's PointNMaze (TrainConfig's defaults otherwise)
+name: PointNMaze

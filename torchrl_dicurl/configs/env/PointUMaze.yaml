@@ -1,0 +1,2 @@
+# the paper's PointUMaze (TrainConfig's defaults otherwise)
+name: PointUMaze

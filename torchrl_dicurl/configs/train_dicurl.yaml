@@ -1,0 +1,15 @@
+# DiCuRL on the paper's point mazes (the defaults are TrainConfig's: the authors' settings).
+# The env group comes last so that a maze's own settings (PointSpiralMaze's AIM) win.
+defaults:
+  - train_schema
+  - agent: sac
+  - curriculum: maze
+  - env: PointUMaze
+  - _self_
+
+hydra:
+  run:
+    dir: ${output_dir}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.override_dirname}

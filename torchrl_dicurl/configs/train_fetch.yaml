@@ -1,0 +1,19 @@
+# DDPG + HER, HGG and DiCuRL on the Fetch tasks (Supp. E): HER / HGG's settings.
+defaults:
+  - train_schema
+  - agent: ddpg_her
+  - curriculum: fetch
+  - env: FetchPush
+  - _self_
+
+method: ddpg_her
+output_dir: outputs/fetch
+checkpoint_every_steps: 10000
+eval_every_steps: 2500
+
+hydra:
+  run:
+    dir: ${output_dir}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.override_dirname}
