@@ -22,15 +22,10 @@ from torchrl_dicurl.envs import gym_unwrapped, make_env
 from torchrl_dicurl.envs.fetch import GOAL_CENTRE, GOAL_HALF_WIDTH, LIFT_HEIGHT, OBJECT_X_RANGE, OBJECT_Y_OFFSET
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
-from torchrl_dicurl.trainers import FetchConfig, build_fetch_run, train_fetch
-from torchrl_dicurl.trainers.builders import (
-    make_ddpg_exploration,
-    make_ddpg_loss,
-    make_ddpg_networks,
-    make_her_replay_buffer,
-    make_trainer,
-)
-from torchrl_dicurl.trainers.dicurl import resume_if_possible
+from torchrl_dicurl.data import make_her_replay_buffer
+from torchrl_dicurl.trainers import build_run, compose_config, train
+from torchrl_dicurl.trainers.builders import make_ddpg_exploration, make_ddpg_loss, make_ddpg_networks, make_trainer
+from torchrl_dicurl.trainers.runner import resume_if_possible
 from torchrl_dicurl.trainers.hooks import EvaluationHook, NormalizerHook
 from torchrl_dicurl.transforms import CurriculumGoalTransform
 from torchrl_dicurl.transforms.curriculum import sparse_goal_reward
@@ -38,18 +33,10 @@ from torchrl_dicurl.transforms.curriculum import sparse_goal_reward
 TASKS = ["FetchPush", "FetchPickAndPlace"]
 IDS = {"FetchPush": "DiCuRLFetchPush-v0", "FetchPickAndPlace": "DiCuRLFetchPickAndPlace-v0"}
 
-TINY = dict(
-    hidden_dim=32, num_layers=2, batch_size=32, frames_per_batch=50, updates_per_step=0.2,
-    pool_trajectories=20, n_desired_goals=5, curriculum_every_episodes=2, denoiser_hidden_dim=32,
-    curriculum_iterations=2, curriculum_batch_size=64, aim_every_steps=100, aim_batch_size=32,
-    eval_every_steps=100, eval_episodes=2, checkpoint_every_steps=100, buffer_capacity=5_000,
-    progress_bar=False,
-    pool_min_displacement=0.0,  # random policies seldom move the object in 300 steps: pool every episode
-)
-
-
-def tiny_cfg(tmp_path: Path, **overrides) -> FetchConfig:
-    return FetchConfig(**{**TINY, "output_dir": str(tmp_path / "run"), "total_steps": 300, **overrides})
+@pytest.fixture
+def fetch_config(tiny_config):
+    """A tiny Fetch run config: ``fetch_config(*overrides)``."""
+    return lambda *overrides: tiny_config(*overrides, script="train_fetch")
 
 
 def _scalars(output_dir: str, name: str) -> list[float]:
@@ -227,10 +214,10 @@ def test_action_penalty_pulls_the_actor_off_the_action_bounds():
         ActionPenaltyDDPGLoss(actor, qvalue, action_l2=-1.0)
 
 
-def test_target_networks_move_once_per_episode(tmp_path):
+def test_target_networks_move_once_per_episode(fetch_config):
     """HGG's DDPG: 20 updates per episode, then one polyak step of the targets."""
-    cfg = tiny_cfg(tmp_path, total_steps=100, updates_per_step=0.1)  # 2 episodes, 5 updates each
-    run = build_fetch_run(cfg)
+    cfg = fetch_config("total_steps=100", "agent.updates_per_step=0.1")  # 2 episodes, 5 updates each
+    run = build_run(cfg)
     loss = run.agent_loss
     online, target = loss.value_network_params, loss.target_value_network_params
     steps = []
@@ -238,7 +225,8 @@ def test_target_networks_move_once_per_episode(tmp_path):
     run.trainer.train()
     (online_1, target_1), (online_2, target_2) = steps
     assert (online_1 != online_2).any()  # the critic trained in between
-    expected = target_1.apply(lambda t, o: cfg.polyak * t + (1 - cfg.polyak) * o, online_2)
+    polyak = cfg.agent.polyak
+    expected = target_1.apply(lambda t, o: polyak * t + (1 - polyak) * o, online_2)
     torch.testing.assert_close(target_2, expected)  # one soft update, after the episode's updates
 
 
@@ -259,7 +247,7 @@ def test_hgg_proposer_matches_trajectories_to_tasks_within_bounds():
     proposer = HGGGoalProposer(2, goal_low=[0.0, 0.0], goal_high=[3.0, 3.0], max_distance=4.0)
     achieved = torch.tensor([[[0.0, 0.0], [2.5, 0.0]], [[0.0, 0.0], [0.0, 5.0]]])  # 5.0 is clipped to 3
     desired = torch.tensor([[0.0, 3.0], [3.0, 0.0]])
-    selection = proposer.refresh(achieved, torch.zeros(2, 2), desired, torch.zeros(2, 2))
+    selection = proposer.select(achieved, torch.zeros(2, 2), desired, torch.zeros(2, 2))
     pairs = dict(zip(selection.candidate_index.tolist(), selection.desired_index.tolist()))
     assert pairs == {0: 1, 1: 0}
     torch.testing.assert_close(proposer.pool, torch.tensor([[2.5, 0.0], [0.0, 3.0]]))
@@ -298,19 +286,21 @@ def test_ddpg_her_learns_fetch_reach_through_the_trainer(tmp_path):
     FetchReach from the sparse reward: the test success of the deterministic policy goes from
     under 0.3 before training to at least 0.8 after 2,000 env steps."""
     torch.manual_seed(0)
-    cfg = FetchConfig(total_steps=2_000, output_dir=str(tmp_path), progress_bar=False, checkpoint_every_steps=10_000)
+    cfg = compose_config("train_fetch", ["total_steps=2000", f"output_dir={tmp_path}", "progress_bar=false",
+                                         "checkpoint_every_steps=10000"])
+    agent = cfg.agent
     train_env = _fetch_reach_env(0)
-    normalizers = RunningNormalizer(10, clip=cfg.normalizer_clip), RunningNormalizer(3, clip=cfg.normalizer_clip)
+    normalizers = RunningNormalizer(10, clip=agent.normalizer_clip), RunningNormalizer(3, clip=agent.normalizer_clip)
     actor, qvalue = make_ddpg_networks(train_env, observation_normalizer=normalizers[0],
                                        goal_normalizer=normalizers[1])
-    loss, updater = make_ddpg_loss(actor, qvalue, gamma=cfg.gamma, polyak=cfg.polyak, clip_target=(-50.0, 0.0),
-                                   action_l2=cfg.action_l2)
+    loss, updater = make_ddpg_loss(actor, qvalue, gamma=agent.gamma, polyak=agent.polyak, clip_target=(-50.0, 0.0),
+                                   action_l2=agent.action_l2)
     replay_buffer = make_her_replay_buffer(
-        lambda td: sparse_goal_reward(td["next", "achieved_goal"], td["desired_goal"], cfg.distance_threshold))
+        lambda td: sparse_goal_reward(td["next", "achieved_goal"], td["desired_goal"], 0.05))
     collector = Collector(train_env, make_ddpg_exploration(actor, train_env.action_spec),
-                          frames_per_batch=cfg.frames_per_batch, total_frames=-1)
-    trainer = make_trainer(cfg, collector, loss, updater, replay_buffer, tmp_path, Checkpoint(),
-                           target_update="batch")
+                          frames_per_batch=agent.frames_per_batch, total_frames=-1)
+    assert agent.target_update == "batch"
+    trainer = make_trainer(cfg, collector, loss, updater, replay_buffer, tmp_path, Checkpoint())
     NormalizerHook(*normalizers).register(trainer)
     evaluation = EvaluationHook(_fetch_reach_env(1), actor, episodes=10, max_steps=50, success_at="final")
 
@@ -323,9 +313,9 @@ def test_ddpg_her_learns_fetch_reach_through_the_trainer(tmp_path):
 # --------------------------------------------------------------------------- smoke runs
 @pytest.mark.parametrize("env", TASKS)
 @pytest.mark.parametrize("learner", ["ddpg_her", "hgg", "dicurl"])
-def test_smoke_run_of_each_learner(tmp_path, learner, env):
-    cfg = tiny_cfg(tmp_path, learner=learner, env=env)
-    summary = train_fetch(cfg)
+def test_smoke_run_of_each_learner(fetch_config, learner, env):
+    cfg = fetch_config(f"method={learner}", f"env={env}")
+    summary = train(cfg)
     out = Path(cfg.output_dir)
     with (out / "metrics.csv").open() as f:
         rows = list(csv.DictReader(f))
@@ -340,7 +330,7 @@ def test_smoke_run_of_each_learner(tmp_path, learner, env):
     assert goals_csv.exists() == (learner != "ddpg_her")
     if learner == "ddpg_her":
         return
-    run = build_fetch_run(cfg)  # a fresh build of the same config reads the goal bounds
+    run = build_run(cfg)  # a fresh build of the same config reads the goal bounds
     low, high = (torch.as_tensor(x, dtype=torch.float32) for x in (gym_unwrapped(run.eval_env).goal_low,
                                                                      gym_unwrapped(run.eval_env).goal_high))
     with goals_csv.open() as f:
@@ -356,10 +346,10 @@ def test_smoke_run_of_each_learner(tmp_path, learner, env):
             assert values and all(math.isfinite(v) for v in values), name
 
 
-def test_dicurl_trains_ddpg_on_the_sparse_reward_and_resumes_normalisation(tmp_path):
-    cfg = tiny_cfg(tmp_path, learner="dicurl", total_steps=200)
-    train_fetch(cfg)
-    run = build_fetch_run(tiny_cfg(tmp_path, learner="dicurl", total_steps=300))
+def test_dicurl_trains_ddpg_on_the_sparse_reward_and_resumes_normalisation(fetch_config):
+    cfg = fetch_config("method=dicurl", "total_steps=200")
+    train(cfg)
+    run = build_run(fetch_config("method=dicurl", "total_steps=300"))
 
     assert resume_if_possible(run) and run.trainer.collected_frames == 200
     assert run.normalizers[0].count == 200  # the running statistics came back
@@ -372,26 +362,33 @@ def test_dicurl_trains_ddpg_on_the_sparse_reward_and_resumes_normalisation(tmp_p
 
 
 @pytest.mark.parametrize("selection_cost, start_weight", [("distance", 3.0), ("spread", 0.0)])
-def test_dicurl_selection_cost_on_fetch(tmp_path, selection_cost, start_weight):
+def test_dicurl_selection_cost_on_fetch(fetch_config, selection_cost, start_weight):
     """The authors' Fetch code: HGG's distance + 3 x start distance on generated goals."""
-    run = build_fetch_run(tiny_cfg(tmp_path, learner="dicurl", selection_cost=selection_cost,
-                                   pool_min_displacement=0.02))
+    run = build_run(fetch_config("method=dicurl", f"curriculum.selection_cost={selection_cost}",
+                                 f"curriculum.start_weight={start_weight}", "curriculum.pool_min_displacement=0.02"))
     assert run.trainer._modules["curriculum"].pool.min_displacement == 0.02
     assert (run.proposer.cost, run.proposer.start_weight, run.proposer.pick) == (selection_cost, start_weight, "nearest")
-    assert FetchConfig().pool_min_displacement == 0.01  # HGG's and the authors' pool filter
+    assert compose_config("train_fetch").curriculum.pool_min_displacement == 0.01  # HGG's and the authors' filter
+    assert compose_config("train_fetch").curriculum.start_weight == 3.0
     assert run.trainer._modules["curriculum"].pool.repeat_to_capacity  # and HGG's pad()
     if start_weight:  # the smoke run above refreshes this proposer, which needs the tasks' starts
         with pytest.raises(ValueError, match="needs initial_goals"):
-            run.proposer.refresh(torch.zeros(2, 3, 25), torch.zeros(2, 3))
+            run.proposer.select(torch.zeros(2, 3, 25), torch.zeros(2, 3))
     with pytest.raises(ValueError, match="selection_cost"):
-        tiny_cfg(tmp_path, learner="dicurl", selection_cost="wasserstein")
+        fetch_config("method=dicurl", "curriculum.selection_cost=wasserstein")
 
 
-def test_goal_area_setting_reaches_both_envs(tmp_path):
-    run = build_fetch_run(tiny_cfg(tmp_path, goal_area="standard"))
+def test_goal_area_setting_reaches_both_envs(fetch_config):
+    run = build_run(fetch_config("env.goal_area=standard"))
     assert gym_unwrapped(run.train_env).goal_area == gym_unwrapped(run.eval_env).goal_area == "standard"
-    assert gym_unwrapped(build_fetch_run(tiny_cfg(tmp_path)).eval_env).goal_area == "hard"  # the paper's default
+    assert gym_unwrapped(build_run(fetch_config()).eval_env).goal_area == "hard"  # the paper's default
     with pytest.raises(ValueError, match="goal_area"):
-        tiny_cfg(tmp_path, goal_area="easy")
-    with pytest.raises(ValueError, match="not through env_kwargs"):
-        tiny_cfg(tmp_path, env_kwargs={"goal_area": "standard"})
+        fetch_config("env.goal_area=easy")
+    with pytest.raises(ValueError, match="not env.kwargs.goal_area"):
+        fetch_config("+env.kwargs.goal_area=standard")
+
+
+def test_hgg_needs_ddpg_and_the_fetch_recipe_refuses_nothing_it_needs():
+    with pytest.raises(ValueError, match="method=hgg"):
+        compose_config("train_dicurl", ["method=hgg"])
+    assert compose_config("train_fetch", ["method=hgg"]).agent.algorithm == "ddpg"

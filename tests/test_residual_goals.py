@@ -14,7 +14,8 @@ from test_curriculum_transform import FAR, FixedProposer, TinyGoalEnv, constant_
 def make_residual_env(curriculum_goal=(0.0, 0.0), base=None, box=(-5.0, 5.0), **kwargs) -> TransformedEnv:
     base = TinyGoalEnv() if base is None else base
     env = base if isinstance(base, TransformedEnv) else TransformedEnv(base)
-    env.append_transform(CurriculumGoalTransform(FixedProposer(curriculum_goal), terminate_on_success=False))
+    env.append_transform(CurriculumGoalTransform(FixedProposer(curriculum_goal), distance_threshold=0.5,
+                                                 terminate_on_success=False))
     env.append_transform(ResidualGoalTransform(*box, **kwargs))
     return env
 
@@ -87,7 +88,7 @@ def test_bad_arguments_raise(kwargs, match):
 
 
 def test_her_buffer_samples_value_the_next_state_for_the_goal_pursued():
-    from torchrl_dicurl.trainers.builders import make_her_replay_buffer
+    from torchrl_dicurl.data import make_her_replay_buffer
 
     td = rollout(make_residual_env(noise=1.0, every=2), 20)
     assert not torch.equal(td["desired_goal"], td["next", "desired_goal"])  # goals change mid-episode

@@ -14,9 +14,9 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
-from test_trainer import TINY
+from conftest import TINY_MAZE
 
-from torchrl_dicurl.trainers import DiCuRLConfig, train
+from torchrl_dicurl.trainers import compose_config, train
 from torchrl_dicurl.viz import (
     NotARunDirError,
     check_run_dir,
@@ -39,7 +39,7 @@ PER_RUN = ("curriculum", "diffusion_chain", "aim_q_maps")
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("viz") / "umaze_seed0"
-    train(DiCuRLConfig(**TINY, total_steps=300, output_dir=str(out)))
+    train(compose_config("train_dicurl", [*TINY_MAZE, "total_steps=300", f"output_dir={out}"]))
     return out
 
 

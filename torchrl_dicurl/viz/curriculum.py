@@ -15,7 +15,7 @@ from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
 
 from torchrl_dicurl.modules.diffusion import GoalDiffusion
-from torchrl_dicurl.trainers.trajectories import TrajectoryPool
+from torchrl_dicurl.data import TrajectoryPool
 from torchrl_dicurl.viz.maze import draw_maze
 
 logger = logging.getLogger(__name__)
@@ -109,7 +109,7 @@ def pool_states(pool: TrajectoryPool) -> torch.Tensor:
     """
     if not len(pool):
         raise RuntimeError("the trajectory pool is empty: no episode has finished yet")
-    return torch.cat(list(pool.episodes))
+    return torch.cat([episode[pool.state_key] for episode in pool.episodes])
 
 
 @torch.no_grad()

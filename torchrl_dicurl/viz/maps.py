@@ -21,11 +21,10 @@ import numpy as np
 import torch
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from tensordict import TensorDict
 from torch import Tensor
 
-from torchrl_dicurl.objectives.diffusion_goal import DiffusionGoalLoss
-from torchrl_dicurl.trainers.dicurl import DiCuRLRun
+from torchrl_dicurl.objectives.common import agent_q_value
+from torchrl_dicurl.trainers.assemble import Run
 from torchrl_dicurl.envs import get_maze
 from torchrl_dicurl.viz.maze import draw_maze
 
@@ -139,26 +138,23 @@ def rest_state(xy: Any, state_dim: int = 6) -> Tensor:
     return state
 
 
-def sac_q_function(run: DiCuRLRun) -> Callable[[Tensor, Tensor], Tensor]:
-    """``(states, goals) -> Q(s, g, pi(s, g))`` of a run's SAC critics, as Eq. 11 reads them.
-
-    Uses :meth:`DiffusionGoalLoss.q_value` with the run's config: deterministic action,
-    min over the critics, detached parameters.
+def sac_q_function(run: Run) -> Callable[[Tensor, Tensor], Tensor]:
+    """``(states, goals) -> Q(s, g, pi(s, g))`` of a run's critics, as Eq. 11 reads them:
+    deterministic action, min over the critics, detached parameters.
 
     Examples:
         >>> q = sac_q_function(run)  # doctest: +SKIP
         >>> q(torch.zeros(3, 6), torch.zeros(3, 2)).shape  # doctest: +SKIP
         torch.Size([3, 1])
     """
-    loss = DiffusionGoalLoss(run.diffusion, run.trainer.loss_module, run.aim_loss)
 
     def q_value(states: Tensor, goals: Tensor) -> Tensor:
-        return loss.q_value(TensorDict(batch_size=states.shape[:-1]), states, goals)
+        return agent_q_value(run.agent_loss, states, goals)
 
     return q_value
 
 
-def run_maps(run: DiCuRLRun, resolution: int = 60) -> dict[str, GoalMap]:
+def run_maps(run: Run, resolution: int = 60) -> dict[str, GoalMap]:
     """The AIM-reward and Q maps of a trained run, from the start at rest to its task goal.
 
     The ``"aim"`` map is left out for runs that never train the AIM potential (sparse-reward
@@ -173,9 +169,9 @@ def run_maps(run: DiCuRLRun, resolution: int = 60) -> dict[str, GoalMap]:
     """
     env = run.train_env.base_env._env.unwrapped
     maps = {}
-    if run.cfg.reward == "aim" or run.cfg.uses_curriculum:
+    if run.aim_loss is not None:
         maps["aim"] = aim_reward_map(run.aim_loss.reward, env, env.goal, resolution)
-    state = rest_state(env.maze.start, run.diffusion.state_dim)
+    state = rest_state(env.maze.start, run.train_env.observation_spec["observation"].shape[-1])
     maps["q"] = q_value_map(sac_q_function(run), env, state, resolution)
     return maps
 

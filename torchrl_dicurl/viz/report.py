@@ -68,7 +68,7 @@ def _checkpoint_figures(run_dir: Path, title: str, resolution: int, max_states: 
     with load_run(run_dir) as run:
         env = run.train_env.base_env._env.unwrapped
         steps = f"{title}, {run.trainer.collected_frames:,} env steps"
-        pool = run.trainer._modules["curriculum"].pool if run.cfg.uses_curriculum else None
+        pool = run.trainer._modules["curriculum"].pool if run.diffusion is not None else None
         if pool is not None and len(pool):
             chain = diffusion_chain(run.diffusion, pool_states(pool), max_states=max_states, seed=run.cfg.seed)
             figures["diffusion_chain"] = plot_diffusion_chain(env, chain, title=f"reverse diffusion: {steps}")
