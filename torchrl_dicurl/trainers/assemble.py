@@ -395,10 +395,10 @@ def build_run(cfg: TrainConfig) -> Run:
     hooks = Algorithm2Hooks(
         agent=agent.hooks,
         aim=make_aim_hook(cfg, aim_loss, replay_buffer) if aim_loss is not None else None,
-        curriculum=_curriculum_hook(cfg, task, teacher, replay_buffer, agent.loss, output_dir),
+        curriculum=_curriculum_hook(cfg, task, teacher, replay_buffer, agent.loss),
         evaluation=EvaluationHook(
             task.eval_env, agent.actor, every_steps=cfg.eval_every_steps, episodes=cfg.eval_episodes,
-            max_steps=task.horizon, csv_path=output_dir / "metrics.csv", stop_at_success=cfg.stop_at_success,
+            max_steps=task.horizon, table="metrics", stop_at_success=cfg.stop_at_success,
             success_at=cfg.env.eval_success,
         ),
     )
@@ -408,10 +408,10 @@ def build_run(cfg: TrainConfig) -> Run:
 
 
 def _curriculum_hook(cfg: TrainConfig, task: Task, teacher: GoalProposer, replay_buffer: ReplayBuffer,
-                     agent_loss: LossModule, output_dir: Path) -> CurriculumHook:
+                     agent_loss: LossModule) -> CurriculumHook:
     """The teacher's hook: the trajectory pool, episode feedback and the refresh schedule."""
     c = cfg.curriculum
     pool = TrajectoryPool(c.pool_trajectories, extra_keys=("achieved_goal",), min_displacement=c.pool_min_displacement,
                           repeat_to_capacity=c.pool_repeat_to_capacity)
     return CurriculumHook(teacher, replay_buffer, pool, task.desired_goals, initial_goal_sampler=task.initial_goal_sampler,
-                          agent_loss=agent_loss, goals_csv=output_dir / "curriculum_goals.csv")
+                          agent_loss=agent_loss, goals_table="curriculum_goals")

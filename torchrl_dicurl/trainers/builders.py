@@ -27,12 +27,12 @@ from torchrl.modules import (
 )
 from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 from torchrl.objectives.value import TD0Estimator
-from torchrl.record.loggers import Logger, generate_exp_name, get_logger
 from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 
 from torchrl_dicurl.modules.normalization import FixedNormalizer, NormalizedInputs, RunningNormalizer
 from torchrl_dicurl.objectives.ddpg import ActionPenaltyDDPGLoss
 from torchrl_dicurl.trainers.hooks import DetachedOptimizationStepper
+from torchrl_dicurl.trainers.run_logger import make_logger
 
 OBSERVATION_KEY = "observation"
 GOAL_KEY = "desired_goal"
@@ -329,26 +329,6 @@ def make_ddpg_loss(
         # the property's setter; nn.Module.__setattr__ would register a submodule instead
         type(loss).value_estimator.fset(loss, clipped)
     return loss, SoftUpdate(loss, eps=polyak)
-
-
-def make_logger(kind: str, output_dir: str, exp_name: str | None = None) -> Logger:
-    """A TorchRL logger writing under ``output_dir`` (CSV by default).
-
-    Args:
-        kind: ``"csv"``, ``"tensorboard"`` or ``"wandb"``.
-        output_dir: the run's output directory.
-        exp_name: experiment name; a unique one is generated if omitted.
-
-    Returns:
-        The logger.
-
-    Examples:
-        >>> import tempfile
-        >>> logger = make_logger("csv", tempfile.mkdtemp(), "demo")
-        >>> logger.log_scalar("success_rate", 0.5, step=1000)
-    """
-    exp_name = exp_name or generate_exp_name("DiCuRL", "run")
-    return get_logger(kind, logger_name=output_dir, experiment_name=exp_name)
 
 
 TARGET_UPDATE_STAGES = {"step": "post_optim", "batch": "post_steps"}

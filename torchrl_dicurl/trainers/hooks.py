@@ -13,11 +13,9 @@ Each hook does one line of the algorithm and owns the optimiser it needs, so the
 """
 from __future__ import annotations
 
-import csv
 import logging
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -32,17 +30,6 @@ from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool
 from torchrl_dicurl.objectives.common import agent_q_value, optimizer_step, scalars
 
 logger = logging.getLogger(__name__)
-
-
-def _truncate_csv(path: Path, keep: Callable[[dict[str, str]], bool]) -> None:
-    """Rewrites a CSV file with only the rows ``keep`` accepts."""
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        fields, rows = reader.fieldnames, [row for row in reader if keep(row)]
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 class DetachedOptimizationStepper(DefaultOptimizationStepper):
@@ -94,8 +81,10 @@ class CurriculumHook(TrainerHookBase):
         agent_loss: the agent's ``SACLoss`` / ``DDPGLoss``, for teachers that read its critic.
         feedback: the tracker that builds episode feedback (default: one with the sparse
             return's ``gamma`` 0.99).
-        goals_csv: if given, every refresh appends the teacher's ``curriculum_goals()`` to
-            this CSV (``env_steps, update, goal_0, goal_1, ...``) for the curriculum plots.
+        goals_table: if given, every refresh logs the teacher's ``curriculum_goals()`` to this
+            table of the trainer's :class:`~torchrl_dicurl.trainers.run_logger.RunLogger`
+            (``<output_dir>/<goals_table>.csv``: ``env_steps, update, goal_0, goal_1, ...``)
+            for the curriculum plots.
 
     Examples:
         >>> hook = CurriculumHook(teacher, rb, TrajectoryPool(700), env.sample_desired_goals)  # doctest: +SKIP
@@ -112,7 +101,7 @@ class CurriculumHook(TrainerHookBase):
         initial_goal_sampler: Callable[[int], torch.Tensor] | None = None,
         agent_loss: LossModule | None = None,
         feedback: EpisodeFeedbackTracker | None = None,
-        goals_csv: str | Path | None = None,
+        goals_table: str | None = None,
     ) -> None:
         if teacher.needs_values and agent_loss is None:
             raise ValueError(f"{type(teacher).__name__} needs value estimates: give CurriculumHook the agent_loss")
@@ -123,7 +112,7 @@ class CurriculumHook(TrainerHookBase):
         self.initial_goal_sampler = initial_goal_sampler
         self.agent_loss = agent_loss
         self.feedback = feedback if feedback is not None else EpisodeFeedbackTracker()
-        self.goals_csv = Path(goals_csv) if goals_csv is not None else None
+        self.goals_table = goals_table
         every = teacher.refresh_every
         self._period = _Periodic(every, f"{type(teacher).__name__}.refresh_every") if every is not None else None
         self._trainer: Trainer | None = None
@@ -182,15 +171,11 @@ class CurriculumHook(TrainerHookBase):
 
     def _record_goals(self) -> None:
         goals = self.teacher.curriculum_goals()
-        if self.goals_csv is None or goals is None or not len(goals):
+        if self.goals_table is None or self._trainer is None or goals is None or not len(goals):
             return
-        goals = goals.detach().cpu().tolist()
-        new_file = not self.goals_csv.exists()
-        with self.goals_csv.open("a", newline="") as f:
-            writer = csv.writer(f)
-            if new_file:
-                writer.writerow(["env_steps", "update", *(f"goal_{i}" for i in range(len(goals[0])))])
-            writer.writerows([self.env_steps, self.updates, *goal] for goal in goals)
+        rows = [{"env_steps": self.env_steps, "update": self.updates, **{f"goal_{i}": float(x) for i, x in enumerate(goal)}}
+                for goal in goals.detach().cpu().tolist()]
+        self._trainer.logger.log_rows(self.goals_table, rows)
 
     def log(self, batch: TensorDictBase) -> dict[str, Any] | None:
         """``post_steps_log`` op: reports the last metrics once."""
@@ -213,9 +198,8 @@ class CurriculumHook(TrainerHookBase):
         if self._period is not None:
             self._period.last = int(state_dict["last"])
         self.updates = int(state_dict["updates"])
-        if self.goals_csv is not None and self.goals_csv.exists():
-            # a crash after the checkpoint left rows that the resumed run will write again
-            _truncate_csv(self.goals_csv, lambda row: int(row["update"]) <= self.updates)
+        if self.goals_table is not None and self._trainer is not None:
+            self._trainer.logger.truncate(self.goals_table, lambda row: int(row["update"]) <= self.updates)
 
     def register(self, trainer: Trainer, name: str = "curriculum") -> None:
         self._trainer = trainer
@@ -385,7 +369,9 @@ class EvaluationHook(TrainerHookBase):
         every_steps: period in env steps (authors: 1000).
         episodes: rollouts per evaluation (authors: 10).
         max_steps: rollout length (the maze horizon).
-        csv_path: if given, every evaluation appends a row to this CSV file.
+        table: if given, every evaluation logs a row (``env_steps, success_rate,
+            mean_final_distance, wall_clock_s``) to this table of the trainer's
+            :class:`~torchrl_dicurl.trainers.run_logger.RunLogger` (``<output_dir>/<table>.csv``).
         stop_at_success: if given, the first evaluation whose success rate reaches it asks the
             trainer to stop (benchmarks of "steps to success" need nothing after it).
         success_at: ``"any"`` (the mazes: the goal reached at any step) or ``"final"``
@@ -405,7 +391,7 @@ class EvaluationHook(TrainerHookBase):
         every_steps: int = 1000,
         episodes: int = 10,
         max_steps: int = 100,
-        csv_path: str | Path | None = None,
+        table: str | None = None,
         success_key: str = "is_success",
         stop_at_success: float | None = None,
         success_at: str = "any",
@@ -418,7 +404,7 @@ class EvaluationHook(TrainerHookBase):
         self.policy = policy
         self.episodes = episodes
         self.max_steps = max_steps
-        self.csv_path = Path(csv_path) if csv_path is not None else None
+        self.table = table
         self.success_key = success_key
         self._period = _Periodic(every_steps, "EvaluationHook every_steps")
         self._trainer: Trainer | None = None
@@ -453,7 +439,8 @@ class EvaluationHook(TrainerHookBase):
             return None
         row = {"env_steps": frames, **self.evaluate(), "wall_clock_s": self.wall_clock()}
         self.history.append(row)
-        self._append_csv(row)
+        if self.table is not None:
+            self._trainer.logger.log_rows(self.table, [{field: row[field] for field in self.FIELDS}])
         logger.info("eval at %d steps: success %.2f", frames, row["success_rate"])
         if self.reached_stop():
             self._trainer.request_stop(f"success rate {row['success_rate']:.2f} at {frames} env steps")
@@ -465,16 +452,6 @@ class EvaluationHook(TrainerHookBase):
             return False
         return any(row["success_rate"] >= self.stop_at_success - 1e-9 for row in self.history)
 
-    def _append_csv(self, row: dict[str, float]) -> None:
-        if self.csv_path is None:
-            return
-        new_file = not self.csv_path.exists()
-        with self.csv_path.open("a", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=self.FIELDS)
-            if new_file:
-                writer.writeheader()
-            writer.writerow(row)
-
     def state_dict(self) -> dict[str, Any]:
         return {"history": list(self.history), "last": self._period.last, "wall_clock": self.wall_clock()}
 
@@ -483,10 +460,10 @@ class EvaluationHook(TrainerHookBase):
         self._period.last = int(state_dict["last"])
         self.wall_clock_offset = float(state_dict["wall_clock"])
         self._start = time.perf_counter()
-        if self.csv_path is not None and self.csv_path.exists():
+        if self.table is not None and self._trainer is not None:
             # a crash after the checkpoint left rows that the resumed run will write again
             last = self.history[-1]["env_steps"] if self.history else -1
-            _truncate_csv(self.csv_path, lambda row: float(row["env_steps"]) <= last)
+            self._trainer.logger.truncate(self.table, lambda row: float(row["env_steps"]) <= last)
 
     def register(self, trainer: Trainer, name: str = "evaluation") -> None:
         self._trainer = trainer

@@ -1,0 +1,108 @@
+"""The run's one logging channel: a TorchRL logger that also writes the run's CSV tables.
+
+Every number a run reports goes through the ``Trainer``'s logger: scalars to the chosen
+TorchRL backend (CSV, TensorBoard or wandb), and the rows of the run's tables --
+``metrics.csv`` (one row per evaluation) and ``curriculum_goals.csv`` (the teacher's goals at
+each refresh) -- through :meth:`RunLogger.log_rows`. A resumed run cuts a table back to the
+rows its checkpoint holds (:meth:`RunLogger.truncate`), so the files agree with the checkpoint.
+"""
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from torchrl.record.loggers import Logger, generate_exp_name, get_logger
+
+__all__ = ["RunLogger", "make_logger"]
+
+
+class RunLogger(Logger):
+    """A TorchRL :class:`~torchrl.record.loggers.Logger` that forwards to a backend and writes tables.
+
+    Args:
+        backend: the TorchRL logger scalars, videos and hyperparameters go to.
+        table_dir: where the tables' CSV files are written (the run's output dir).
+
+    Examples:
+        >>> import tempfile
+        >>> from torchrl.record.loggers import CSVLogger
+        >>> out = tempfile.mkdtemp()
+        >>> logger = RunLogger(CSVLogger("logs", log_dir=out), out)
+        >>> logger.log_rows("metrics", [{"env_steps": 1000, "success_rate": 0.5}])
+        >>> logger.log_rows("metrics", [{"env_steps": 2000, "success_rate": 1.0}])
+        >>> print(open(f"{out}/metrics.csv").read().strip())
+        env_steps,success_rate
+        1000,0.5
+        2000,1.0
+        >>> logger.truncate("metrics", lambda row: int(row["env_steps"]) <= 1000)  # back to a checkpoint
+        >>> len(open(f"{out}/metrics.csv").readlines())
+        2
+    """
+
+    def __init__(self, backend: Logger, table_dir: str | Path) -> None:
+        self.backend = backend
+        self.table_dir = Path(table_dir)
+        super().__init__(exp_name=backend.exp_name, log_dir=str(self.table_dir))
+
+    def _create_experiment(self) -> Any:
+        return None
+
+    def log_scalar(self, name: str, value: float, step: int | None = None) -> None:
+        self.backend.log_scalar(name, value, step=step)
+
+    def log_video(self, name: str, video: Any, step: int | None = None, **kwargs: Any) -> None:
+        self.backend.log_video(name, video, step=step, **kwargs)
+
+    def log_hparams(self, cfg: Any) -> None:
+        self.backend.log_hparams(cfg)
+
+    def log_histogram(self, name: str, data: Sequence, **kwargs: Any) -> None:
+        self.backend.log_histogram(name, data, **kwargs)
+
+    def __repr__(self) -> str:
+        return f"RunLogger(backend={self.backend!r}, table_dir={str(self.table_dir)!r})"
+
+    def table_path(self, table: str) -> Path:
+        """The CSV file of ``table``."""
+        return self.table_dir / f"{table}.csv"
+
+    def log_rows(self, table: str, rows: Sequence[Mapping[str, Any]]) -> None:
+        """Appends ``rows`` to ``table`` (the header comes from the first row ever written)."""
+        if not rows:
+            return
+        path = self.table_path(table)
+        new_file = not path.exists()
+        with path.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            if new_file:
+                writer.writeheader()
+            writer.writerows(rows)
+
+    def truncate(self, table: str, keep: Callable[[dict[str, str]], bool]) -> None:
+        """Rewrites ``table`` with only the rows ``keep`` accepts (a resumed run: the rows a
+        crash after the checkpoint left behind would be written again)."""
+        path = self.table_path(table)
+        if not path.exists():
+            return
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            fields, rows = reader.fieldnames, [row for row in reader if keep(row)]
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(rows)
+
+
+def make_logger(kind: str, output_dir: str | Path, exp_name: str | None = None) -> RunLogger:
+    """The run's logger: a TorchRL backend (``"csv"``, ``"tensorboard"``, ``"wandb"``) under
+    ``output_dir/<exp_name>``, and the run's tables in ``output_dir``.
+
+    Examples:
+        >>> import tempfile
+        >>> logger = make_logger("csv", tempfile.mkdtemp(), "demo")
+        >>> logger.log_scalar("success_rate", 0.5, step=1000)
+    """
+    exp_name = exp_name or generate_exp_name("DiCuRL", "run")
+    return RunLogger(get_logger(kind, logger_name=str(output_dir), experiment_name=exp_name), output_dir)
