@@ -47,6 +47,8 @@ from torchrl_dicurl.trainers.builders import (
 )
 from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, TrainConfig
 from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHook, NormalizerHook
+from torchrl_dicurl.trainers.run_dir import claim_output_dir
+from torchrl_dicurl.trainers.run_logger import GOALS_TABLE, METRICS_TABLE
 from torchrl_dicurl.transforms import AIMRewardTransform, CurriculumGoalTransform, ResidualGoalTransform
 from torchrl_dicurl.transforms.curriculum import sparse_goal_reward
 
@@ -118,13 +120,14 @@ class Run:
 
 
 def prepare_run(cfg: TrainConfig) -> Path:
-    """Sets torch's threads and seeds torch and numpy from ``cfg``; creates its output dir."""
+    """Claims the output dir for this run (refusing another run's, see
+    :func:`~torchrl_dicurl.trainers.run_dir.claim_output_dir`), sets torch's threads and seeds
+    torch and numpy from ``cfg``."""
+    output_dir = claim_output_dir(cfg.output_dir, cfg.to_dict(), resume=cfg.resume)
     if cfg.num_threads is not None:
         torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
-    output_dir = Path(cfg.output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
     return output_dir
 
 
@@ -398,7 +401,7 @@ def build_run(cfg: TrainConfig) -> Run:
         curriculum=_curriculum_hook(cfg, task, teacher, replay_buffer, agent.loss),
         evaluation=EvaluationHook(
             task.eval_env, agent.actor, every_steps=cfg.eval_every_steps, episodes=cfg.eval_episodes,
-            max_steps=task.horizon, table="metrics", stop_at_success=cfg.stop_at_success,
+            max_steps=task.horizon, table=METRICS_TABLE, stop_at_success=cfg.stop_at_success,
             success_at=cfg.env.eval_success,
         ),
     )
@@ -414,4 +417,4 @@ def _curriculum_hook(cfg: TrainConfig, task: Task, teacher: GoalProposer, replay
     pool = TrajectoryPool(c.pool_trajectories, extra_keys=("achieved_goal",), min_displacement=c.pool_min_displacement,
                           repeat_to_capacity=c.pool_repeat_to_capacity)
     return CurriculumHook(teacher, replay_buffer, pool, task.desired_goals, initial_goal_sampler=task.initial_goal_sampler,
-                          agent_loss=agent_loss, goals_table="curriculum_goals")
+                          agent_loss=agent_loss, goals_table=GOALS_TABLE)

@@ -12,7 +12,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
-from torchrl.checkpoint import Checkpoint, CheckpointRotation
+from torchrl.checkpoint import Checkpoint
 from torchrl.collectors import Collector
 from torchrl.data import ReplayBuffer, TensorSpec
 from torchrl.envs import EnvBase
@@ -32,6 +32,7 @@ from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 from torchrl_dicurl.modules.normalization import FixedNormalizer, NormalizedInputs, RunningNormalizer
 from torchrl_dicurl.objectives.ddpg import ActionPenaltyDDPGLoss
 from torchrl_dicurl.trainers.hooks import DetachedOptimizationStepper
+from torchrl_dicurl.trainers.run_dir import VerifiedCheckpointRotation
 from torchrl_dicurl.trainers.run_logger import make_logger
 
 OBSERVATION_KEY = "observation"
@@ -353,7 +354,9 @@ def make_trainer(
     (``cfg.agent.target_update="step"``: SAC, as the authors) or once per collected batch,
     after its optimisation steps (``"batch"``: HER / HGG's DDPG, one update per episode).
     Checkpoints go to ``output_dir/checkpoints`` every ``cfg.checkpoint_every_steps`` env
-    steps, logs to ``output_dir/logs``.
+    steps (the last two kept, each verified by checksums:
+    :class:`~torchrl_dicurl.trainers.run_dir.VerifiedCheckpointRotation`), logs to
+    ``output_dir/logs``.
 
     Args:
         cfg: a :class:`~torchrl_dicurl.trainers.TrainConfig`.
@@ -373,6 +376,8 @@ def make_trainer(
         >>> trainer = make_trainer(cfg, collector, loss, updater, rb, out, Checkpoint())  # doctest: +SKIP
     """
     agent = cfg.agent
+    rotation = VerifiedCheckpointRotation(Path(output_dir) / "checkpoints")
+    rotation.remove_staging_leftovers()
     trainer = Trainer(
         collector=collector,
         total_frames=cfg.total_steps,
@@ -386,7 +391,7 @@ def make_trainer(
         log_interval=0,
         save_trainer_interval=cfg.checkpoint_every_steps,
         checkpoint=checkpoint,
-        checkpoint_rotation=CheckpointRotation(Path(output_dir) / "checkpoints", keep_last=1),
+        checkpoint_rotation=rotation,
     )
     # ReplayBufferTrainer.register would also add a priority update this uniform buffer lacks
     replay_hook = ReplayBufferTrainer(replay_buffer, batch_size=agent.batch_size)

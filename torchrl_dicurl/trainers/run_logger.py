@@ -15,7 +15,12 @@ from typing import Any
 
 from torchrl.record.loggers import Logger, generate_exp_name, get_logger
 
-__all__ = ["RunLogger", "make_logger"]
+__all__ = ["GOALS_TABLE", "METRICS_TABLE", "RunLogger", "make_logger"]
+
+METRICS_TABLE = "metrics"
+"""One row per evaluation (``metrics.csv``)."""
+GOALS_TABLE = "curriculum_goals"
+"""The teacher's goals at each refresh (``curriculum_goals.csv``)."""
 
 
 class RunLogger(Logger):

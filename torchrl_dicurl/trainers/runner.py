@@ -16,11 +16,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from torchrl.checkpoint import CheckpointRotation
 from torchrl.trainers import Trainer
 
 from torchrl_dicurl.trainers.assemble import Run, build_run
 from torchrl_dicurl.trainers.config import TrainConfig
+from torchrl_dicurl.trainers.run_dir import RunDirError, VerifiedCheckpointRotation
+from torchrl_dicurl.trainers.run_logger import GOALS_TABLE, METRICS_TABLE
 
 logger = logging.getLogger(__name__)
 
@@ -101,15 +102,34 @@ def stop_on_signals(trainer: Trainer) -> Iterator[list[str]]:
 
 
 def resume_if_possible(run: Run) -> bool:
-    """Loads the newest checkpoint of the run's output dir, if there is one."""
-    if not run.cfg.resume:
+    """Loads the newest whole checkpoint of the run's output dir; else starts the run clean.
+
+    A damaged newest checkpoint is reported by name and the older one is used. Starting
+    clean (no checkpoint yet, e.g. after a kill before the first one) empties the run's
+    tables and removes a stale ``summary.json``, so no row of an earlier attempt remains.
+
+    Raises:
+        RunDirError: checkpoints exist but none of them is whole.
+    """
+    rotation = VerifiedCheckpointRotation(run.checkpoint_dir)
+    if not rotation.checkpoints():
+        _start_clean(run)
         return False
-    latest = CheckpointRotation(run.checkpoint_dir, keep_last=1).latest()
+    latest = rotation.latest_verified()
     if latest is None:
-        return False
+        raise RunDirError(
+            f"no checkpoint in {run.checkpoint_dir} is whole (see the errors above); "
+            "rerun with resume=false to move this run aside and start over"
+        )
     run.trainer.load_from_file(latest)
     logger.info("resumed from %s at %d env steps", latest, run.trainer.collected_frames)
     return True
+
+
+def _start_clean(run: Run) -> None:
+    for table in (METRICS_TABLE, GOALS_TABLE):
+        run.trainer.logger.truncate(table, lambda row: False)
+    Path(run.cfg.output_dir, "summary.json").unlink(missing_ok=True)
 
 
 def train(cfg: TrainConfig) -> dict[str, Any]:

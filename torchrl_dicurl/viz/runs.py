@@ -15,10 +15,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from torchrl.checkpoint import CheckpointRotation
-
 from torchrl_dicurl.trainers.assemble import Run, build_run
 from torchrl_dicurl.trainers.config import TrainConfig
+from torchrl_dicurl.trainers.run_dir import VerifiedCheckpointRotation
 
 logger = logging.getLogger(__name__)
 
@@ -83,7 +82,7 @@ def load_summary(run_dir: str | Path) -> dict[str, Any]:
 
 
 def latest_checkpoint(run_dir: str | Path) -> Path | None:
-    """The newest ``checkpoints/checkpoint-*`` folder of a run, or ``None``.
+    """The newest whole ``checkpoints/checkpoint-*`` folder of a run, or ``None``.
 
     Examples:
         >>> latest_checkpoint("/tmp") is None
@@ -92,7 +91,7 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
     checkpoints = Path(run_dir) / "checkpoints"
     if not checkpoints.is_dir():
         return None
-    return CheckpointRotation(checkpoints, keep_last=1).latest()
+    return VerifiedCheckpointRotation(checkpoints).latest_verified()
 
 
 def _config(summary: dict[str, Any], output_dir: str, device: str) -> TrainConfig:

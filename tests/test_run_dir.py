@@ -1,0 +1,80 @@
+"""Runs that never lie: a run dir holds one run, checkpoints are verified, a clean start is clean."""
+from __future__ import annotations
+
+import csv
+import json
+import logging
+from pathlib import Path
+
+import pytest
+
+from torchrl_dicurl.trainers import build_run, train
+from torchrl_dicurl.trainers.run_dir import RunDirError, VerifiedCheckpointRotation
+from torchrl_dicurl.trainers.runner import resume_if_possible
+
+
+def _steps(output_dir: str) -> list[int]:
+    with (Path(output_dir) / "metrics.csv").open() as f:
+        return [int(row["env_steps"]) for row in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize("change, named", [("seed=5", "seed: 0 there, 5 asked"),
+                                           ("env=PointNMaze", "env.name: 'PointUMaze' there, 'PointNMaze' asked"),
+                                           ("agent.hidden_dim=64", "agent.hidden_dim: 32 there, 64 asked"),
+                                           ("method=sac", "method: 'dicurl' there, 'sac' asked")])
+def test_a_rerun_with_another_config_is_refused_by_name(tiny_config, change, named):
+    train(tiny_config("total_steps=100"))
+    with pytest.raises(RunDirError, match=named.replace("(", r"\(")):
+        build_run(tiny_config("total_steps=200", change))
+    resumed = build_run(tiny_config("total_steps=200", "progress_bar=true"))  # how it runs is not what it is
+    assert resume_if_possible(resumed) and resumed.trainer.collected_frames == 100
+
+
+def test_resume_false_moves_the_old_run_aside_and_starts_over(tiny_config):
+    cfg = tiny_config("total_steps=200")
+    train(cfg)
+    fresh = tiny_config("total_steps=100", "seed=1", "resume=false")
+    summary = train(fresh)
+    assert summary["seed"] == 1 and _steps(fresh.output_dir) == [100]
+    aside = Path(f"{cfg.output_dir}.previous-1")
+    assert json.loads((aside / "summary.json").read_text())["env_steps"] == 200 and _steps(str(aside)) == [100, 200]
+    # a later plain rerun continues the new run, not the old one
+    again = build_run(tiny_config("total_steps=300", "seed=1"))
+    assert resume_if_possible(again) and again.trainer.collected_frames == 100
+
+
+def test_a_run_without_a_checkpoint_starts_clean(tiny_config):
+    cfg = tiny_config("total_steps=200", "checkpoint_every_steps=100000")
+    out = Path(cfg.output_dir)
+    build_run(cfg)  # claims the dir; as if killed before its first checkpoint, leaving rows behind
+    (out / "metrics.csv").write_text("env_steps,success_rate,mean_final_distance,wall_clock_s\n100,0,1,1\n")
+    (out / "summary.json").write_text("{}")
+    train(cfg)
+    assert _steps(cfg.output_dir) == [100, 200]  # no row of the attempt before it
+
+
+def test_a_damaged_newest_checkpoint_is_named_and_the_older_one_is_used(tiny_config, caplog):
+    cfg = tiny_config("total_steps=200")
+    train(cfg)
+    rotation = VerifiedCheckpointRotation(Path(cfg.output_dir) / "checkpoints")
+    older, newest = rotation.checkpoints()  # the last two are kept
+    damaged = max((p for p in newest.rglob("*") if p.is_file() and p.name != "sha256.json"), key=lambda p: p.stat().st_size)
+    damaged.write_bytes(damaged.read_bytes()[:100])  # cut short, as by a full disk
+    run = build_run(tiny_config("total_steps=300"))
+    with caplog.at_level(logging.ERROR):
+        assert resume_if_possible(run)
+    assert run.trainer.collected_frames == int(older.name.split("-")[-1]) < 200
+    assert str(newest) in caplog.text and "does not match its checksum" in caplog.text
+    for checkpoint in rotation.checkpoints():
+        (checkpoint / "sha256.json").unlink()
+    with pytest.raises(RunDirError, match="no checkpoint .* is whole"):
+        resume_if_possible(build_run(tiny_config("total_steps=300")))
+
+
+def test_staging_leftovers_of_interrupted_saves_are_removed(tiny_config):
+    cfg = tiny_config()
+    leftover = Path(cfg.output_dir) / "checkpoints" / ".checkpoint-100.stage-abc"
+    leftover.mkdir(parents=True)
+    (leftover / "half-written").write_text("x")
+    build_run(cfg)
+    assert not leftover.exists()
