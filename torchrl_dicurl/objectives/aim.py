@@ -12,7 +12,7 @@ from torch.func import functional_call
 from torchrl.objectives.common import LossModule
 
 from torchrl_dicurl.modules.aim import AIMPotential
-from torchrl_dicurl.objectives.common import get_required
+from torchrl_dicurl.objectives.common import check_batch, get_required
 
 logger = logging.getLogger(__name__)
 
@@ -122,6 +122,12 @@ class AIMLoss(LossModule):
                 f"reward_normalization must be one of {REWARD_NORMALIZATIONS}, "
                 f"got {reward_normalization!r}"
             )
+        for name, value in (("lambda_", lambda_), ("goal_noise_std", goal_noise_std),
+                            ("smoothness_margin", smoothness_margin), ("reward_offset", reward_offset)):
+            if not value >= 0:
+                raise ValueError(f"AIMLoss: {name} must be >= 0, got {value}")
+        if not reward_eps > 0:
+            raise ValueError(f"AIMLoss: reward_eps must be positive, got {reward_eps}")
         self.reward_normalization = reward_normalization
         self.reward_offset = reward_offset
         self.potential = potential
@@ -136,7 +142,7 @@ class AIMLoss(LossModule):
         pass
 
     def _get(self, tensordict: TensorDictBase, name: str) -> Tensor:
-        return get_required(self, tensordict, name)
+        return check_batch(self, name, get_required(self, tensordict, name))
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Computes Eq. 4 on a batch of transitions and refreshes the reward statistics.

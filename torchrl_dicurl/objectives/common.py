@@ -37,6 +37,26 @@ def get_required(loss: LossModule, tensordict: TensorDictBase, name: str) -> Ten
     return value
 
 
+def check_batch(loss: LossModule, name: str, value: Tensor) -> Tensor:
+    """``value`` if it is a non-empty, finite batch entry; else a clear error naming the loss and key.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl_dicurl.modules import AIMPotential
+        >>> from torchrl_dicurl.objectives import AIMLoss
+        >>> check_batch(AIMLoss(AIMPotential(2)), "goal", torch.tensor([[float("nan"), 0.0]]))
+        Traceback (most recent call last):
+            ...
+        ValueError: AIMLoss: 'desired_goal' (goal) holds non-finite values (NaN or inf).
+    """
+    key = getattr(loss.tensor_keys, name)
+    if not value.numel():
+        raise ValueError(f"{type(loss).__name__}: {key!r} ({name}) is empty: the loss needs a non-empty batch.")
+    if value.is_floating_point() and not torch.isfinite(value).all():
+        raise ValueError(f"{type(loss).__name__}: {key!r} ({name}) holds non-finite values (NaN or inf).")
+    return value
+
+
 def optimizer_step(loss: LossModule, optimizer: torch.optim.Optimizer, batch: TensorDictBase) -> TensorDictBase:
     """One gradient step on the sum of the ``loss_*`` entries (TorchRL's convention).
 

@@ -13,7 +13,7 @@ from torchrl.objectives.common import LossModule
 
 from torchrl_dicurl.modules.diffusion import GoalDiffusion
 from torchrl_dicurl.objectives.aim import AIMLoss
-from torchrl_dicurl.objectives.common import agent_q_value, get_required
+from torchrl_dicurl.objectives.common import agent_q_value, check_batch, get_required
 
 if TYPE_CHECKING:
     from torchrl.objectives import DDPGLoss, SACLoss
@@ -165,7 +165,7 @@ class DiffusionGoalLoss(LossModule):
 
     # ----------------------------------------------------------------- inputs
     def _get(self, tensordict: TensorDictBase, name: str) -> Tensor:
-        return get_required(self, tensordict, name)
+        return check_batch(self, name, get_required(self, tensordict, name))
 
     def _check_goal(self, name: str, goal: Tensor, state: Tensor) -> None:
         expected = (*state.shape[:-1], self.diffusion.goal_dim)

@@ -322,6 +322,9 @@ def validate(cfg: TrainConfig) -> None:
         errors.append(f"need 0 < agent.alpha_min <= agent.alpha_max, got {cfg.agent.alpha_min} and {cfg.agent.alpha_max}")
     if cfg.method == "hgg" and cfg.agent.algorithm != "ddpg":
         errors.append("method=hgg values trajectories with DDPG's critic: use agent=ddpg_her (train_fetch.py)")
+    if cfg.env.is_fetch and cfg.curriculum.residual_goals:
+        errors.append(f"env={cfg.env.name} is a Fetch task: train it with examples/train_fetch.py (compose_config("
+                      "'train_fetch')); residual goals and the maze curriculum need a maze")
     if "goal_area" in cfg.env.kwargs:  # the field names the task in summaries and tables
         errors.append("set env.goal_area, not env.kwargs.goal_area")
     if errors:
