@@ -7,7 +7,9 @@ object but not yet to push it where asked. This script loads each run's newest c
 the object moved by more than 1 cm and how often it was lifted by more than 2 cm (picked up,
 which PickAndPlace's goals in the air need), the median over episodes of the closest the
 gripper came to the object, the median final object-goal distance and the success rate.
-Runs are named by the path given, so give the grid's ``<env>/<learner>/seed<k>`` dirs.
+Runs are named by the path given, so give the grid's ``<env>/<method>/seed<k>`` dirs
+(``benchmarks/sample_efficiency.py run --envs FetchPush ...``). Runs written before the config
+was nested (their ``summary.json`` holds a flat config) cannot be rebuilt and are refused.
 
     python benchmarks/fetch_contact.py outputs/fig16/FetchPush/ddpg_her/seed0 outputs/fig16/FetchPush/dicurl/seed0 --episodes 20
 """
@@ -25,8 +27,9 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_dicurl.envs import gym_unwrapped
 from torchrl_dicurl.envs.registration import FETCH_HORIZON
-from torchrl_dicurl.viz.runs import load_run
+from torchrl_dicurl.viz.runs import NotARunDirError, load_run
 
 OBJECT_REL_POS = slice(6, 9)
 """The object's position relative to the gripper in gymnasium-robotics' 25-D Fetch observation."""
@@ -65,8 +68,9 @@ def contact_stats(run: Any, episodes: int = 20) -> dict[str, float]:
     """Plays ``episodes`` deterministic test episodes of a loaded Fetch run.
 
     Args:
-        run: a :class:`~torchrl_dicurl.trainers.FetchRun` (e.g. from ``load_run``); a success
-            is the object within its ``cfg.distance_threshold`` of the goal at the last step.
+        run: a Fetch :class:`~torchrl_dicurl.trainers.Run` (e.g. from ``load_run``); a
+            success is the object within its eval env's ``distance_threshold`` of the goal
+            at the last step.
         episodes: number of test episodes.
 
     Returns:
@@ -75,8 +79,9 @@ def contact_stats(run: Any, episodes: int = 20) -> dict[str, float]:
         closest gripper-object distance), ``final_distance`` (median final object-goal
         distance) and ``success_rate``.
     """
+    threshold = float(gym_unwrapped(run.eval_env).distance_threshold)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        stats = [episode_stats(run.eval_env.rollout(FETCH_HORIZON, run.evaluation.policy), run.cfg.distance_threshold)
+        stats = [episode_stats(run.eval_env.rollout(FETCH_HORIZON, run.evaluation.policy), threshold)
                  for _ in range(episodes)]
     column = {key: [episode[key] for episode in stats] for key in stats[0]}
     return {"moved": statistics.fmean(column["moved"]), "lifted": statistics.fmean(column["lifted"]),
@@ -107,7 +112,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=20, help="test episodes per run (default: %(default)s)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    print(report(args.run_dirs, args.episodes))
+    try:
+        print(report(args.run_dirs, args.episodes))
+    except NotARunDirError as error:  # not a run, no checkpoint, or a flat config of an older version
+        parser.error(str(error))
     return 0
 
 

@@ -2,7 +2,8 @@
 
 Two subcommands, one for each end of the benchmark:
 
-    python benchmarks/sample_efficiency.py run --methods dicurl,sac --envs PointUMaze --seeds 0,1,2 --root outputs/se
+    python benchmarks/sample_efficiency.py run --methods dicurl,sac --envs PointUMaze --seeds 0,1,2 --root outputs/se \
+        agent.hidden_dim=256 curriculum.iterations=50
     python benchmarks/sample_efficiency.py table outputs/se --out benchmarks/results/sample_efficiency
 
 ``run`` launches the method x env x seed grid as one Hydra multirun of
@@ -10,9 +11,14 @@ Two subcommands, one for each end of the benchmark:
 SLURM); job ``(env, method, seed)`` writes into ``ROOT/<env>/<method>/seed<seed>``, and running
 the same command again resumes every unfinished job from its checkpoint. A grid of Fetch tasks
 (``--envs FetchPush,FetchPickAndPlace --methods ddpg_her,hgg,dicurl``, Fig. 16) runs
-``examples/train_fetch.py`` the same way, its methods being that script's ``learner``.
+``examples/train_fetch.py`` the same way, with the same ``method=`` override. The overrides
+after the options are :class:`~torchrl_dicurl.trainers.TrainConfig`'s nested names
+(``agent.hidden_dim=256``, ``curriculum.xi_q=0``); every job's config is composed, and refused
+with its bad settings named, before anything is launched.
 ``table`` reads the finished runs' ``summary.json`` and writes Table 2 and Table 4 with the
 paper's numbers beside ours, the per-seed table and the success curves (Markdown, CSV and PNG).
+It reads the nested configs of today's runs and the flat ones of runs written before the config
+was nested (``benchmarks/results/``).
 """
 from __future__ import annotations
 
@@ -38,21 +44,29 @@ logger = logging.getLogger(__name__)
 
 REPO = Path(__file__).resolve().parents[1]
 TRAIN_SCRIPT = REPO / "examples" / "train_dicurl.py"
+"""The mazes' training script (Hydra config ``train_dicurl``)."""
 FETCH_TRAIN_SCRIPT = REPO / "examples" / "train_fetch.py"
-"""The Fetch tasks' training script; its method override is ``learner``, not ``method``."""
+"""The Fetch tasks' training script (Hydra config ``train_fetch``); it takes ``method=`` too."""
 
 LAUNCHERS = {"joblib": "joblib", "slurm": "dicurl_slurm", "submitit_local": "submitit_local"}
 """``--launcher`` choice -> ``hydra/launcher`` config. ``dicurl_slurm``
-(``examples/config/hydra/launcher/``) extends submitit's ``submitit_slurm``; ``submitit_local``
-runs the same submitit path as local processes, to try it without a cluster."""
+(``torchrl_dicurl/configs/hydra/launcher/``) extends submitit's ``submitit_slurm``;
+``submitit_local`` runs the same submitit path as local processes, to try it without a cluster."""
 
 LAUNCHER_PLUGINS = {
     "joblib": "hydra_plugins.hydra_joblib_launcher",
     "slurm": "hydra_plugins.hydra_submitit_launcher",
     "submitit_local": "hydra_plugins.hydra_submitit_launcher",
 }
-GRID_KEYS = ("method", "learner", "env", "seed", "output_dir")
-"""Overrides that ``run`` sets itself from its options."""
+GRID_KEYS = ("method", "env", "env.name", "seed", "output_dir")
+"""Overrides that ``run`` sets itself from its options (``env=`` selects the task's config
+group; ``env.name`` would train another task than the folder says)."""
+
+LAYOUT = "${env.name}/${method}/seed${seed}"
+"""One job's folder under the grid's root, as a Hydra interpolation of the job's config."""
+
+FLAT_DROPPED = {"distance_threshold": "a run's success radius is its env's own distance_threshold"}
+"""Settings of the flat configs that have no nested name."""
 
 LOCAL_DEFAULTS = {"num_threads": "1", "progress_bar": "false"}
 """Overrides added to local (joblib) grids unless given: seeds share the cores side by side."""
@@ -92,30 +106,75 @@ def _is_sweep(override: str) -> bool:
 def check_overrides(overrides: Sequence[str]) -> None:
     """Refuses pass-through overrides that would clash with the grid's own layout.
 
-    The grid's ``method`` (``learner``), ``env``, ``seed`` and ``output_dir`` come from the options; a
-    second sweep (``xi_q=0,10``) would send two settings of the same (env, method, seed) into
-    one folder, where the second resumes the first's checkpoint: use one ``--root`` per setting.
+    The grid's ``method``, ``env``, ``seed`` and ``output_dir`` come from the options; a
+    second sweep (``curriculum.xi_q=0,10``) would send two settings of the same (env, method,
+    seed) into one folder, where the second resumes the first's checkpoint: use one ``--root``
+    per setting. A flat setting name of the configs before they were nested (``hidden_dim``)
+    is refused with its nested name (``agent.hidden_dim``).
 
     Raises:
-        UsageError: an override sets a grid key or sweeps a non-Hydra key.
+        UsageError: an override sets a grid key, sweeps a non-Hydra key or uses a flat name.
 
     Examples:
-        >>> check_overrides(["total_steps=200", "hydra.launcher.n_jobs=2"])
-        >>> try:
-        ...     check_overrides(["xi_q=0,10"])
-        ... except UsageError as error:
-        ...     print(error)
-        xi_q=0,10 sweeps several values into the same run folders; run one grid per setting, each with its own --root
+        >>> check_overrides(["total_steps=200", "agent.hidden_dim=256", "hydra.launcher.n_jobs=2"])
+        >>> for override in ("curriculum.xi_q=0,10", "curriculum_iterations=50"):
+        ...     try:
+        ...         check_overrides([override])
+        ...     except UsageError as error:
+        ...         print(error)
+        curriculum.xi_q=0,10 sweeps several values into the same run folders; run one grid per setting, each with its own --root
+        curriculum_iterations=50: the settings are nested by concern now: curriculum.iterations=50
     """
+    from torchrl_dicurl.viz.runs import nested_names
+
+    renamed = nested_names()
     for override in overrides:
         key = _override_key(override)
-        if key in GRID_KEYS:
-            raise UsageError(f"{override}: {key} is set by the grid options (--methods, --envs, --seeds, --root)")
+        new_key = key if key in GRID_KEYS else renamed.get(key, key)
+        if new_key in GRID_KEYS:
+            named = key if new_key == key else f"{key} (now {new_key})"
+            raise UsageError(f"{override}: {named} is set by the grid options (--methods, --envs, --seeds, --root)")
+        if key in FLAT_DROPPED:
+            raise UsageError(f"{override}: {key} is no longer a setting: {FLAT_DROPPED[key]}")
+        if new_key != key:
+            value = override.split("=", 1)[-1]
+            raise UsageError(f"{override}: the settings are nested by concern now: {new_key}={value}")
         if not key.startswith("hydra") and _is_sweep(override):
             raise UsageError(
                 f"{override} sweeps several values into the same run folders; "
                 "run one grid per setting, each with its own --root"
             )
+
+
+def check_jobs(config_name: str, methods: Sequence[str], envs: Sequence[str], overrides: Sequence[str]) -> None:
+    """Composes every (env, method) job's config as its training script will, so that a bad
+    setting (a typo, a value out of range, ``method=hgg`` with the mazes' SAC) is refused
+    before anything is launched rather than once per job.
+
+    Raises:
+        UsageError: naming the job and what is wrong with its config.
+
+    Examples:
+        >>> check_jobs("train_dicurl", ["dicurl", "sac"], ["PointUMaze"], ["agent.hidden_dim=64"])
+        >>> try:
+        ...     check_jobs("train_dicurl", ["dicurl"], ["PointUMaze"], ["curriculum.xi_q=-1"])
+        ... except UsageError as error:
+        ...     print(error)
+        method=dicurl env=PointUMaze: curriculum.xi_q must be >= 0, got -1.0
+    """
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from torchrl_dicurl.trainers import compose_config
+
+    settings = [o for o in overrides if not _override_key(o).startswith("hydra")]
+    for env in envs:
+        for method in methods:
+            try:
+                compose_config(config_name, [f"method={method}", f"env={env}", *settings])
+            except (HydraException, OmegaConfBaseException, ValueError) as error:
+                cause = f" ({error.__cause__})" if error.__cause__ is not None else ""
+                raise UsageError(f"method={method} env={env}: {error}{cause}") from error
 
 
 def _with_defaults(overrides: Sequence[str], defaults: dict[str, str]) -> list[str]:
@@ -124,24 +183,25 @@ def _with_defaults(overrides: Sequence[str], defaults: dict[str, str]) -> list[s
 
 
 def grid_script(envs: Sequence[str]) -> tuple[Path, str]:
-    """The training script of a grid over ``envs`` and the override that names its methods.
+    """The training script of a grid over ``envs`` and its Hydra config's name.
 
     Raises:
         UsageError: the envs mix mazes and Fetch tasks (two scripts, two grids).
 
     Examples:
-        >>> script, key = grid_script(["FetchPush", "FetchPickAndPlace"])
-        >>> script.name, key
-        ('train_fetch.py', 'learner')
+        >>> script, config_name = grid_script(["FetchPush", "FetchPickAndPlace"])
+        >>> script.name, config_name
+        ('train_fetch.py', 'train_fetch')
         >>> grid_script(["PointUMaze"])[1]
-        'method'
+        'train_dicurl'
     """
     from torchrl_dicurl.envs.registration import FETCH_TASKS
 
     fetch = [env in FETCH_TASKS for env in envs]
     if any(fetch) and not all(fetch):
         raise UsageError(f"--envs {','.join(envs)} mixes mazes and Fetch tasks; run one grid for each")
-    return (FETCH_TRAIN_SCRIPT, "learner") if any(fetch) else (TRAIN_SCRIPT, "method")
+    script = FETCH_TRAIN_SCRIPT if any(fetch) else TRAIN_SCRIPT
+    return script, script.stem
 
 
 def sweep_command(
@@ -159,18 +219,20 @@ def sweep_command(
 
     Hydra's own files (``.hydra/``, the job log) go into each run's folder, as for single
     runs: ``hydra.sweep.dir`` is the root and ``hydra.sweep.subdir`` the same layout as
-    ``output_dir``.
+    ``output_dir`` (:data:`LAYOUT`).
 
     Args:
-        methods: ``method`` values (``dicurl``, ``sac``, ...), or for Fetch tasks ``learner``
-            values (``ddpg_her``, ``hgg``, ``dicurl``).
-        envs: maze names (``PointUMaze``, ...), or Fetch tasks (``FetchPush``, ...).
+        methods: ``method`` values: ``dicurl``, ``dicurl_st``, ``sac``, ``sac_random_start``
+            on the mazes; ``ddpg_her``, ``hgg``, ``dicurl`` on the Fetch tasks.
+        envs: maze names (``PointUMaze``, ...), or Fetch tasks (``FetchPush``, ...): the
+            ``env=`` config group options.
         seeds: seeds of every (env, method).
         root: the grid's folder; job ``(env, method, seed)`` writes ``root/env/method/seed<seed>``.
         launcher: ``joblib`` (local processes), ``slurm`` (submitit jobs) or
             ``submitit_local`` (submitit, local processes).
         n_jobs: joblib's number of parallel jobs (default: joblib's, one per core).
-        overrides: further Hydra overrides for every job (``total_steps=50000``).
+        overrides: further Hydra overrides for every job, by nested name
+            (``total_steps=50000``, ``agent.hidden_dim=256``).
         python: the interpreter that runs the training script.
 
     Returns:
@@ -181,36 +243,39 @@ def sweep_command(
         >>> cmd[2:6]
         ['-m', 'method=dicurl,sac', 'env=PointUMaze', 'seed=0,1']
         >>> [c for c in cmd if c.startswith("output_dir=")]
-        ['output_dir=/runs/${env}/${method}/seed${seed}']
+        ['output_dir=/runs/${env.name}/${method}/seed${seed}']
         >>> sweep_command(["hgg"], ["FetchPush"], [0], "/runs", python="python")[1:4]  # doctest: +ELLIPSIS
-        ['.../examples/train_fetch.py', '-m', 'learner=hgg']
+        ['.../examples/train_fetch.py', '-m', 'method=hgg']
     """
     if launcher not in LAUNCHERS:
         raise UsageError(f"launcher must be one of {sorted(LAUNCHERS)}, got {launcher!r}")
     check_overrides(overrides)
     root = Path(root)
-    script, method_key = grid_script(envs)
-    layout = f"${{env}}/${{{method_key}}}/seed${{seed}}"  # one job's folder under the root
+    script, _ = grid_script(envs)
     extra = _with_defaults(overrides, LOCAL_DEFAULTS if launcher == "joblib" else SUBMITIT_DEFAULTS)
     if launcher == "joblib" and n_jobs is not None:
         extra.insert(0, f"hydra.launcher.n_jobs={n_jobs}")
     return [
         python, str(script), "-m",
-        f"{method_key}={','.join(methods)}",
+        f"method={','.join(methods)}",
         f"env={','.join(envs)}",
         f"seed={','.join(str(s) for s in seeds)}",
         f"hydra/launcher={LAUNCHERS[launcher]}",
         f"hydra.sweep.dir={root}",
-        f"hydra.sweep.subdir={layout}",
-        f"output_dir={root}/{layout}",
+        f"hydra.sweep.subdir={LAYOUT}",
+        f"output_dir={root}/{LAYOUT}",
         *extra,
     ]
 
 
 def run_grid(args: argparse.Namespace) -> int:
-    """``run`` subcommand: prints the multirun command and, unless ``--dry-run``, runs it."""
+    """``run`` subcommand: checks every job's config, prints the multirun command and, unless
+    ``--dry-run``, runs it."""
     cmd = sweep_command(args.methods, args.envs, args.seeds, args.root.resolve(), launcher=args.launcher,
                         n_jobs=args.n_jobs, overrides=args.overrides)
+    grid_keys = ("method", "env", "seed")  # the sweeps; check_jobs composes one value of each
+    check_jobs(grid_script(args.envs)[1], args.methods, args.envs,
+               [o for o in cmd[3:] if _override_key(o) not in grid_keys])
     print(shlex.join(cmd))
     if args.dry_run:
         return 0
@@ -304,22 +369,54 @@ RUN_ONLY_FIELDS = {"seed", "output_dir", "device", "num_threads", "progress_bar"
 """Config fields that may differ between the seeds of one group without changing the method."""
 
 
+CONFIG_NODES = ("env", "agent", "curriculum")
+"""The nodes of a nested config (:class:`~torchrl_dicurl.trainers.TrainConfig`)."""
+
+
+def settings(config: dict[str, Any]) -> dict[str, Any]:
+    """A run's ``config`` as ``{nested name: value}`` (``"curriculum.xi_q": 10.0``).
+
+    A nested config (today's) is flattened one node deep (``env.kwargs`` stays one dict);
+    a flat config (runs written before the config was nested) is read under today's names
+    (:func:`torchrl_dicurl.viz.runs.nested_names`), so that runs of both kinds compare setting by setting.
+
+    Examples:
+        >>> settings({"seed": 0, "env": {"name": "PointUMaze"}, "curriculum": {"xi_q": 0.0}})
+        {'seed': 0, 'env.name': 'PointUMaze', 'curriculum.xi_q': 0.0}
+        >>> settings({"seed": 0, "env": "PointUMaze", "curriculum_iterations": 50, "batch_size": 256})
+        {'seed': 0, 'env.name': 'PointUMaze', 'curriculum.iterations': 50, 'agent.batch_size': 256}
+    """
+    if not any(isinstance(config.get(node), dict) for node in CONFIG_NODES):
+        from torchrl_dicurl.viz.runs import nested_names
+
+        names = nested_names()
+        return {names.get(key, key): value for key, value in config.items()}
+    flat: dict[str, Any] = {}
+    for key, value in config.items():
+        if key in CONFIG_NODES and isinstance(value, dict):
+            flat.update({f"{key}.{name}": v for name, v in value.items()})
+        else:
+            flat[key] = value
+    return flat
+
+
 def setting_differences(groups: dict[tuple[str, str], list[dict[str, Any]]]) -> list[str]:
     """One line per (env, method) group whose runs differ in a setting besides the seed.
 
-    Such runs (two budgets, another ``aim_lambda``) are pooled as one method by the tables;
-    the report lists them so that it is seen. The Eq. 11 ablations are not pooled: they are
-    methods of their own (:func:`torchrl_dicurl.viz.runs.run_method`).
+    Such runs (two budgets, another ``curriculum.aim_lambda``) are pooled as one method by the
+    tables; the report lists them so that it is seen. The Eq. 11 ablations are not pooled:
+    they are methods of their own (:func:`torchrl_dicurl.viz.runs.run_method`). Settings are
+    compared by nested name (:func:`settings`), also between a flat and a nested config.
 
     Examples:
-        >>> runs = [{"seed": 0, "config": {"seed": 0, "total_steps": 50000}},
-        ...         {"seed": 1, "config": {"seed": 1, "total_steps": 100000}}]
+        >>> runs = [{"seed": 0, "config": {"seed": 0, "total_steps": 50000, "curriculum": {"aim_lambda": 25.0}}},
+        ...         {"seed": 1, "config": {"seed": 1, "total_steps": 100000, "aim_lambda": 25.0}}]
         >>> setting_differences({("PointUMaze", "dicurl"): runs})
         ['PointUMaze / dicurl: total_steps differs (100000, 50000)']
     """
     lines = []
     for (env, method), runs in sorted(groups.items()):
-        configs = [r.get("config", {}) for r in runs]
+        configs = [settings(r.get("config", {})) for r in runs]
         for key in sorted({k for c in configs for k in c} - RUN_ONLY_FIELDS):
             values = sorted({json.dumps(c.get(key), sort_keys=True) for c in configs})
             if len(values) > 1:
@@ -547,10 +644,11 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="launch a method x env x seed grid (Hydra multirun)",
                          description="Launch examples/train_dicurl.py (mazes) or examples/train_fetch.py "
                                      "(Fetch tasks) over a method x env x seed grid with Hydra's joblib (local) "
-                                     "or submitit (SLURM) launcher.")
+                                     "or submitit (SLURM) launcher. Every job's config is composed and checked "
+                                     "first; a bad setting is refused before anything is launched.")
     run.add_argument("--methods", type=_names, default="dicurl,sac",
-                     help="comma-separated method values, or learner values for Fetch tasks "
-                          "(ddpg_her,hgg,dicurl) (default: %(default)s)")
+                     help="comma-separated method= values: dicurl, dicurl_st, sac, sac_random_start on the "
+                          "mazes; ddpg_her, hgg, dicurl on the Fetch tasks (default: %(default)s)")
     run.add_argument("--envs", type=_names, default="PointUMaze",
                      help="comma-separated mazes, or Fetch tasks (FetchPush,FetchPickAndPlace) (default: %(default)s)")
     run.add_argument("--seeds", type=_seeds, default="0,1,2,3,4", help="comma-separated seeds (default: %(default)s)")
@@ -562,8 +660,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--n-jobs", type=int, help="joblib: parallel jobs (default: one per core)")
     run.add_argument("--dry-run", action="store_true", help="print the command, do not run it")
     run.add_argument("overrides", nargs="*", metavar="OVERRIDE",
-                     help="Hydra overrides for every job, e.g. total_steps=50000 hidden_dim=256 "
-                          "hydra.launcher.partition=gpu")
+                     help="Hydra overrides for every job, by nested name, e.g. total_steps=50000 "
+                          "agent.hidden_dim=256 curriculum.iterations=50 hydra.launcher.partition=gpu")
     run.set_defaults(func=run_grid)
     table = sub.add_parser("table", help="write Tables 2 and 4, the per-seed table and success curves",
                            description="Read finished runs (summary.json, metrics.csv) and write the paper's "

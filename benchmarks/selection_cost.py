@@ -1,4 +1,4 @@
-"""Cost of DiCuRL's curriculum-goal selection (Eq. 12) and of one proposer refresh.
+"""Cost of DiCuRL's curriculum-goal selection (Eq. 12) and of refilling the teacher's pool.
 
 Two measurements:
 
@@ -6,8 +6,10 @@ Two measurements:
    trajectories x horizon 100 -> 700 candidate sets of 100 generated goals, 100 desired
    goals), with the networkx min-cost max-flow and the dense assignment solver side by
    side, for both edge costs.
-2. One ``DiffusionGoalProposer.refresh``: reverse diffusion (N = 10, the authors' 3 x 256
-   denoiser) on every state, then selection, at the paper's scale and at a smaller scale.
+2. One ``DiffusionGoalProposer.select``, the pool refill that ends each refresh (after its
+   Eq. 11 steps, which ``curriculum_update_cost.py`` times): reverse diffusion (N = 10, the
+   authors' 3 x 256 denoiser) on every state, then selection, at the paper's scale and at a
+   smaller scale.
 
 Writes a Markdown report (command, date, machine) to ``--output``.
 
@@ -90,14 +92,14 @@ def bench_selection(args: argparse.Namespace, gen: torch.Generator) -> list[dict
     return rows
 
 
-def bench_refresh(args: argparse.Namespace, gen: torch.Generator, m: int, t: int) -> dict:
+def bench_select(args: argparse.Namespace, gen: torch.Generator, m: int, t: int) -> dict:
     torch.manual_seed(args.seed)
     denoiser = GoalDenoiser(GOAL_DIM, STATE_DIM, hidden_dim=args.hidden_dim)
     diffusion = GoalDiffusion(denoiser, n_steps=args.diffusion_steps, goal_low=GOAL_LOW, goal_high=GOAL_HIGH)
     proposer = DiffusionGoalProposer(diffusion, capacity=max(1024, args.desired_goals))
     states = torch.randn(m, t, STATE_DIM, generator=gen)
     desired = desired_goals(args.desired_goals, gen)
-    refresh, _ = median_time(lambda: proposer.refresh(states, desired), args.repeats)
+    refresh, _ = median_time(lambda: proposer.select(states, desired), args.repeats)
     sample, candidates = median_time(lambda: diffusion.sample(states), args.repeats)
     select, _ = median_time(lambda: select_curriculum_goals(candidates, desired), args.repeats)
     return {"M": m, "T": t, "refresh": refresh, "sample": sample, "select": select}
@@ -142,10 +144,10 @@ def report(args: argparse.Namespace, selection: list[dict], refreshes: list[dict
         )
     lines += [
         "",
-        f"## One `DiffusionGoalProposer.refresh` (N = {args.diffusion_steps}, denoiser 3 x {args.hidden_dim}, "
-        f"{args.desired_goals} desired goals, solver auto = assignment, cost spread)",
+        f"## One `DiffusionGoalProposer.select`: the pool refill of a refresh (N = {args.diffusion_steps}, "
+        f"denoiser 3 x {args.hidden_dim}, {args.desired_goals} desired goals, solver auto = assignment, cost spread)",
         "",
-        "| trajectories M | horizon T | states | refresh (s) | of which diffusion sampling (s) | selection (s) |",
+        "| trajectories M | horizon T | states | select (s) | of which diffusion sampling (s) | selection (s) |",
         "| ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for row in refreshes:
@@ -163,8 +165,8 @@ def report(args: argparse.Namespace, selection: list[dict], refreshes: list[dict
         "rectangular assignment problem.",
         "- networkx works on integer weights (costs scaled to `NETWORKX_COST_LEVELS` = 10^6 levels over "
         "the cost range), hence equal totals up to rounding.",
-        "- The refresh is dominated by the reverse diffusion chain over every stored state; the authors "
-        "refresh every 25 episodes.",
+        "- The refill is dominated by the reverse diffusion chain over every stored state; the authors "
+        "refresh every 25 episodes (each refresh first runs its Eq. 11 steps: `curriculum_update_cost.py`).",
     ]
     return "\n".join(lines) + "\n"
 
@@ -174,8 +176,8 @@ def main() -> None:
     gen = torch.Generator().manual_seed(args.seed)
     selection = bench_selection(args, gen)
     refreshes = [
-        bench_refresh(args, gen, args.small_trajectories, args.small_horizon),
-        bench_refresh(args, gen, args.trajectories, args.horizon),
+        bench_select(args, gen, args.small_trajectories, args.small_horizon),
+        bench_select(args, gen, args.trajectories, args.horizon),
     ]
     text = report(args, selection, refreshes)
     args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -1,9 +1,11 @@
 """Wall-clock env steps/s of the full DiCuRL loop against plain SAC, and where the time goes.
 
-Every variant (default: ``method=dicurl`` and ``method=sac``) is built with
-:func:`torchrl_dicurl.trainers.build_run` in this one process from the same overrides, so
-both share networks, batch size, update ratio, threads and evaluation; they train back to
-back for ``--steps`` env steps, ``--repeats`` times alternating. Reported: env steps/s of
+Every variant (default: ``method=dicurl`` and ``method=sac``) is composed from the mazes'
+Hydra config with the same overrides (:func:`torchrl_dicurl.trainers.compose_config`, exactly
+as ``examples/train_dicurl.py`` reads its command line) and built with
+:func:`torchrl_dicurl.trainers.build_run` in this one process, so both share networks, batch
+size, update ratio, threads and evaluation; they train back to back for ``--steps`` env
+steps, ``--repeats`` times alternating. Reported: env steps/s of
 each (median over repeats), DiCuRL's wall clock per env step as a ratio to SAC's (the issue's
 target: <= 1.10x), and a breakdown of the loop's time.
 
@@ -11,16 +13,18 @@ The breakdown reads TorchRL's ``timeit`` registry. TorchRL's ``Trainer`` times e
 registered hook itself (``hook/AIMHook``, ``hook/CurriculumHook``, ``hook/EvaluationHook``,
 ``hook/sample``, ...); this script adds ``timeit`` around the four calls the Trainer does not
 time: the collector's rollout (env steps and the policy), the SAC optimisation step, the
-proposer's refresh (diffusion sampling + Eq. 12 selection, nested in the curriculum hook)
-and checkpoint saving.
+teacher's goal selection (``select``: diffusion sampling + Eq. 12, nested in its refresh,
+which the curriculum hook runs after the Eq. 11 steps) and checkpoint saving.
 
     python benchmarks/throughput.py --steps 10000 --repeats 2 --output benchmarks/results/throughput.md
-    python benchmarks/throughput.py --steps 10000 hidden_dim=256 batch_size=256   # smaller SAC, both variants
-    python benchmarks/throughput.py --variant method=dicurl --variant "method=sac reward=sparse"
+    python benchmarks/throughput.py --steps 10000 agent.hidden_dim=256 agent.batch_size=256   # smaller SAC
+    python benchmarks/throughput.py --variant method=dicurl --variant "method=sac agent.reward=sparse"
+    python benchmarks/throughput.py --steps 10000 env=PointNMaze curriculum.iterations=50
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import os
 import platform
@@ -35,10 +39,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
+from hydra.errors import HydraException
 from torchrl._utils import timeit
 
-from torchrl_dicurl.trainers import DiCuRLConfig, DiCuRLRun, build_run
+from torchrl_dicurl.trainers import Run, TrainConfig, build_run, compose_config
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_VARIANTS = ("method=dicurl", "method=sac")
@@ -66,8 +70,8 @@ TIMERS = {
     "hook/sample": "replay sample: HER relabelling + AIM reward",
     "hook/TargetNetUpdaterHook": "soft target update",
     "hook/AIMHook": "AIM potential updates (Eq. 4)",
-    "hook/CurriculumHook": "curriculum updates: Eq. 11 steps + proposer refresh",
-    "goal_proposal": "DiffusionGoalProposer.refresh: reverse chain + Eq. 12",
+    "hook/CurriculumHook": "curriculum refreshes: Eq. 11 steps + goal selection",
+    "goal_proposal": "the teacher's select (DiffusionGoalProposer: reverse chain + Eq. 12)",
     "hook/EvaluationHook": "test rollouts",
     "hook/extend": "replay buffer and trajectory pool extend",
     "checkpoint": "Trainer.save_trainer",
@@ -91,16 +95,22 @@ class Measurement:
         return self.env_steps / self.wall_s
 
 
-def make_config(overrides: Sequence[str], output_dir: str | Path) -> DiCuRLConfig:
-    """A :class:`DiCuRLConfig` from Hydra-style ``key=value`` overrides, typed and validated.
+CONFIG_NAME = "train_dicurl"
+"""The Hydra config the variants are composed from (the mazes')."""
+
+
+def make_config(overrides: Sequence[str], output_dir: str | Path) -> TrainConfig:
+    """The :class:`~torchrl_dicurl.trainers.TrainConfig` that ``examples/train_dicurl.py``
+    would run with these Hydra overrides (config groups included, e.g. ``env=PointSpiralMaze``),
+    in ``output_dir``, not resuming, without a progress bar. Later overrides win.
 
     Examples:
-        >>> make_config(["method=sac", "hidden_dim=64"], "/tmp/x").hidden_dim
-        64
+        >>> cfg = make_config(["method=sac", "agent.hidden_dim=64", "env=PointSpiralMaze"], "/tmp/x")
+        >>> cfg.agent.hidden_dim, cfg.curriculum.aim_lambda, cfg.output_dir, cfg.resume
+        (64, 50.0, '/tmp/x', False)
     """
-    merged = OmegaConf.merge(OmegaConf.structured(DiCuRLConfig), OmegaConf.from_dotlist(list(overrides)))
-    values = OmegaConf.to_container(merged, resolve=True)
-    return DiCuRLConfig(**{**values, "output_dir": str(output_dir), "resume": False, "progress_bar": False})
+    cfg = compose_config(CONFIG_NAME, overrides)
+    return dataclasses.replace(cfg, output_dir=str(output_dir), resume=False, progress_bar=False)
 
 
 def _time_calls(obj: object, name: str, timer: str) -> None:
@@ -108,14 +118,18 @@ def _time_calls(obj: object, name: str, timer: str) -> None:
     setattr(obj, name, timeit(timer)(getattr(obj, name)))
 
 
-def instrument(run: DiCuRLRun) -> None:
-    """Adds ``timeit`` timers around the calls the Trainer does not time itself."""
+def instrument(run: Run) -> None:
+    """Adds ``timeit`` timers around the calls the Trainer does not time itself.
+
+    A teacher's ``refresh`` (run by the curriculum hook) trains first (DiCuRL: Eq. 11) and
+    then selects its goals; only the selection is timed here, as ``goal_proposal``.
+    """
     trainer = run.trainer
     _time_calls(trainer.collector, "rollout", "collection")
     _time_calls(trainer.optimization_stepper, "step", "sac_update")
     _time_calls(trainer, "save_trainer", "checkpoint")
-    if hasattr(run.proposer, "refresh"):
-        _time_calls(run.proposer, "refresh", "goal_proposal")
+    if hasattr(run.proposer, "select"):  # the pool teachers: DiCuRL, its s_T strategy, HGG
+        _time_calls(run.proposer, "select", "goal_proposal")
 
 
 def measure(variant: str, overrides: Sequence[str]) -> Measurement:
@@ -273,6 +287,7 @@ def report(results: dict[str, list[Measurement]], *, command: str, baseline: str
            load: tuple[float, float]) -> str:
     """The Markdown report: provenance, throughput and ratio, breakdown, raw timers."""
     cfg = make_config([*overrides, *shlex.split(next(iter(results)))], "unused")
+    a, c = cfg.agent, cfg.curriculum
     lines = [
         "# Throughput: the full DiCuRL loop against plain SAC",
         "",
@@ -281,11 +296,11 @@ def report(results: dict[str, list[Measurement]], *, command: str, baseline: str
         f"- Date: {datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')}",
         f"- Machine: {machine()}",
         _load_line(*load),
-        f"- Shared settings: {cfg.env}, SAC {cfg.num_layers} x {cfg.hidden_dim}, batch {cfg.batch_size}, "
-        f"{cfg.updates_per_step:g} update per env step after {cfg.init_random_steps:,} random steps; curriculum "
-        f"{cfg.curriculum_iterations} Eq. 11 steps at batch {cfg.curriculum_batch_size} every "
-        f"{cfg.curriculum_every_episodes} episodes; AIM {cfg.aim_iterations} steps every {cfg.aim_every_steps:,} "
-        f"env steps; {cfg.eval_episodes} test episodes every {cfg.eval_every_steps:,} env steps"
+        f"- Shared settings: {cfg.env.name}, {a.algorithm.upper()} {a.num_layers} x {a.hidden_dim}, batch "
+        f"{a.batch_size}, {a.updates_per_step:g} update per env step after {a.init_random_steps:,} random steps; "
+        f"curriculum {c.iterations} Eq. 11 steps at batch {c.batch_size} every {c.every_episodes} episodes; "
+        f"AIM {c.aim_iterations} steps every {c.aim_every_steps:,} env steps; {cfg.eval_episodes} test episodes "
+        f"every {cfg.eval_every_steps:,} env steps"
         + (f"; overrides: `{' '.join(overrides)}`" if overrides else ""),
         "",
         "## Env steps per second",
@@ -311,9 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The CLI.
 
     Examples:
-        >>> args = build_parser().parse_args(["--steps", "300", "hidden_dim=32"])
+        >>> args = build_parser().parse_args(["--steps", "300", "agent.hidden_dim=32"])
         >>> args.steps, args.overrides, args.variant
-        (300, ['hidden_dim=32'], None)
+        (300, ['agent.hidden_dim=32'], None)
     """
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      epilog="See docs/benchmarks.md for what the parts mean and the expected cost.")
@@ -328,7 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the variant the others are compared with (default: %(default)s)")
     parser.add_argument("--output", type=Path, help="also write the Markdown report to this file")
     parser.add_argument("overrides", nargs="*", metavar="OVERRIDE",
-                        help="DiCuRLConfig overrides shared by every variant, e.g. hidden_dim=256 num_threads=1")
+                        help="Hydra overrides of examples/train_dicurl.py shared by every variant, by nested "
+                             "name, e.g. agent.hidden_dim=256 num_threads=1 env=PointNMaze")
     return parser
 
 
@@ -340,6 +356,11 @@ def main(argv: Sequence[str] | None = None) -> str:
     variants = args.variant or list(DEFAULT_VARIANTS)
     if args.baseline not in variants:
         parser.error(f"--baseline {args.baseline!r} is not one of the variants {variants}")
+    for variant in variants:  # every variant's config is checked before the first one trains
+        try:
+            make_config([*args.overrides, *shlex.split(variant)], "unused")
+        except (HydraException, ValueError) as error:
+            parser.error(f"{variant}: {error}")
     start_load = os.getloadavg()[0]
     results = alternate(variants, args.overrides, args.steps, args.repeats)
     text = report(results, command=shlex.join(["python", "benchmarks/throughput.py", *argv]),

@@ -1,8 +1,9 @@
 """The benchmark tools: sample-efficiency tables from run dirs, the grid command, throughput.
 
 The table generator runs on fake run dirs (``summary.json`` and ``metrics.csv`` written
-here); the grid command is checked as a string (``run --dry-run``) and through Hydra's
-compose API; the throughput breakdown on synthetic timers and on one tiny real run.
+here, with today's nested configs and with the flat ones of the committed runs); the grid
+command is checked as a string (``run --dry-run``), through Hydra's compose API and by one
+tiny real Fetch grid; the throughput breakdown on synthetic timers and on one tiny real run.
 """
 from __future__ import annotations
 
@@ -22,7 +23,21 @@ import sample_efficiency as se  # noqa: E402
 import throughput as tp  # noqa: E402
 from paper_numbers import PAPER_STEPS_TO_SUCCESS  # noqa: E402
 
-from test_trainer import TINY  # noqa: E402
+TINY_MAZE = (
+    "agent.hidden_dim=32", "agent.num_layers=2", "agent.batch_size=32", "agent.init_random_steps=100",
+    "agent.frames_per_batch=50", "agent.buffer_capacity=5000", "curriculum.denoiser_hidden_dim=32",
+    "curriculum.every_episodes=1", "curriculum.iterations=3", "curriculum.batch_size=64",
+    "curriculum.pool_trajectories=10", "curriculum.n_desired_goals=5", "curriculum.aim_every_steps=100",
+    "curriculum.aim_batch_size=32", "eval_every_steps=100", "eval_episodes=2", "checkpoint_every_steps=100",
+)
+"""A maze run in which every part of Algorithm 2 runs within 200 steps, as command-line overrides."""
+
+TINY_FETCH = (
+    "agent.hidden_dim=16", "agent.num_layers=2", "agent.batch_size=16", "agent.updates_per_step=0.1",
+    "agent.buffer_capacity=1000", "curriculum.pool_trajectories=10", "curriculum.n_desired_goals=2",
+    "curriculum.every_episodes=1", "curriculum.pool_min_displacement=0.0", "eval_every_steps=50", "eval_episodes=1",
+)
+"""The same for the Fetch recipe (a random policy seldom moves the object: pool every episode)."""
 
 BUDGET = 60_000
 FAKE_RUNS = {  # (env, method, seed): (steps to 0.3, steps to 1.0)
@@ -34,12 +49,15 @@ FAKE_RUNS = {  # (env, method, seed): (steps to 0.3, steps to 1.0)
 }
 
 
-def write_fake_run(run_dir: Path, env: str, method: str, seed: int, to_03: int | None, to_10: int | None) -> Path:
-    """A finished run dir as ``train`` writes it (only the fields the tables read)."""
+def write_fake_run(run_dir: Path, env: str, method: str, seed: int, to_03: int | None, to_10: int | None,
+                   *, flat: bool = False) -> Path:
+    """A finished run dir as ``train`` writes it (only the fields the tables read); ``flat``:
+    with the flat config of the runs written before the config was nested."""
     run_dir.mkdir(parents=True)
+    config = {"method": method, "seed": seed, "env": env if flat else {"name": env}}
     summary = {"env": env, "method": method, "seed": seed, "env_steps": BUDGET, "steps_to_success_0.3": to_03,
                "steps_to_success_1.0": to_10, "final_success_rate": 1.0 if to_10 else 0.2,
-               "wall_clock_s": 600.0 + seed, "config": {"env": env, "method": method, "seed": seed}}
+               "wall_clock_s": 600.0 + seed, "config": config}
     (run_dir / "summary.json").write_text(json.dumps(summary))
     rows = ["env_steps,success_rate,mean_final_distance,wall_clock_s"]
     rows += [f"{s},{0.1 * k},1.0,{s / 100}" for k, s in enumerate(range(10_000, BUDGET + 1, 10_000))]
@@ -141,12 +159,12 @@ def _dry_run(capsys, *args: str) -> list[str]:
 def test_run_dry_run_prints_the_hydra_multirun_command(tmp_path, capsys):
     root = tmp_path / "grid"
     cmd = _dry_run(capsys, "--methods", "dicurl,sac", "--envs", "PointUMaze,PointNMaze", "--seeds", "0,1,2",
-                   "--root", str(root), "--n-jobs", "2", "total_steps=500")
+                   "--root", str(root), "--n-jobs", "2", "total_steps=500", "agent.hidden_dim=64")
     assert cmd[1] == str(REPO / "examples" / "train_dicurl.py") and cmd[2] == "-m"
     for override in ("method=dicurl,sac", "env=PointUMaze,PointNMaze", "seed=0,1,2", "hydra/launcher=joblib",
-                     f"hydra.sweep.dir={root}", "hydra.sweep.subdir=${env}/${method}/seed${seed}",
-                     f"output_dir={root}/${{env}}/${{method}}/seed${{seed}}", "hydra.launcher.n_jobs=2",
-                     "num_threads=1", "progress_bar=false", "total_steps=500"):
+                     f"hydra.sweep.dir={root}", "hydra.sweep.subdir=${env.name}/${method}/seed${seed}",
+                     f"output_dir={root}/${{env.name}}/${{method}}/seed${{seed}}", "hydra.launcher.n_jobs=2",
+                     "num_threads=1", "progress_bar=false", "total_steps=500", "agent.hidden_dim=64"):
         assert override in cmd, override
     assert not root.exists()  # a dry run launches nothing
 
@@ -155,16 +173,18 @@ def test_run_dry_run_prints_the_hydra_multirun_command(tmp_path, capsys):
     assert [o for o in slurm if o.startswith("num_threads=")] == ["num_threads=4"]  # the user's value wins
 
 
-def test_run_dry_run_of_a_fetch_grid_runs_train_fetch_over_learners(tmp_path, capsys):
+def test_run_dry_run_of_a_fetch_grid_runs_train_fetch_over_methods(tmp_path, capsys):
     root = tmp_path / "fig16"
     cmd = _dry_run(capsys, "--methods", "ddpg_her,hgg,dicurl", "--envs", "FetchPush,FetchPickAndPlace",
-                   "--root", str(root), "total_steps=500000")
+                   "--root", str(root), "total_steps=500000", "env.goal_area=standard")
     assert cmd[1] == str(REPO / "examples" / "train_fetch.py")
-    for override in ("learner=ddpg_her,hgg,dicurl", "env=FetchPush,FetchPickAndPlace", "seed=0,1,2,3,4",
-                     "hydra.sweep.subdir=${env}/${learner}/seed${seed}",
-                     f"output_dir={root}/${{env}}/${{learner}}/seed${{seed}}", "total_steps=500000"):
+    for override in ("method=ddpg_her,hgg,dicurl", "env=FetchPush,FetchPickAndPlace", "seed=0,1,2,3,4",
+                     "hydra.sweep.subdir=${env.name}/${method}/seed${seed}",
+                     f"output_dir={root}/${{env.name}}/${{method}}/seed${{seed}}", "total_steps=500000",
+                     "env.goal_area=standard"):
         assert override in cmd, override
-    assert not any(o.startswith("method=") for o in cmd)
+    assert not any("learner" in o for o in cmd)
+    assert not root.exists()
     with pytest.raises(SystemExit) as exit_info:
         se.main(["run", "--dry-run", "--envs", "PointUMaze,FetchPush"])
     assert exit_info.value.code == 2 and "mixes mazes and Fetch tasks" in capsys.readouterr().err
@@ -173,50 +193,92 @@ def test_run_dry_run_of_a_fetch_grid_runs_train_fetch_over_learners(tmp_path, ca
 def test_a_fetch_grid_runs_and_tabulates_from_one_command_each(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     root = tmp_path / "fig16"
-    tiny = ["hidden_dim=16", "num_layers=2", "batch_size=16", "updates_per_step=0.1", "pool_trajectories=10",
-            "n_desired_goals=2", "curriculum_every_episodes=1", "pool_min_displacement=0.0", "eval_every_steps=50",
-            "eval_episodes=1", "buffer_capacity=1000", "total_steps=100"]
     assert se.main(["run", "--envs", "FetchPush", "--methods", "ddpg_her,hgg", "--seeds", "0", "--root", str(root),
-                    "--n-jobs", "2", *tiny]) == 0
+                    "--n-jobs", "2", *TINY_FETCH, "total_steps=100"]) == 0
     se.main(["table", str(root), "--out", str(tmp_path / "out"), "--no-plot"])
     with open(tmp_path / "out" / "per_seed.csv") as f:
         rows = {(r["env"], r["method"], r["seed"], r["env_steps"]) for r in csv.DictReader(f)}
     assert rows == {("FetchPush", "ddpg_her", "0", "100"), ("FetchPush", "hgg", "0", "100")}
     assert (root / "FetchPush" / "hgg" / "seed0" / "curriculum_goals.csv").is_file()
+    for method in ("ddpg_her", "hgg"):  # every job ran the Fetch recipe with the grid's nested overrides
+        config = json.loads((root / "FetchPush" / method / "seed0" / "summary.json").read_text())["config"]
+        assert (config["method"], config["env"]["name"], config["agent"]["algorithm"]) == (method, "FetchPush", "ddpg")
+        settings = (config["agent"]["hidden_dim"], config["curriculum"]["every_episodes"], config["num_threads"])
+        assert settings == (16, 1, 1)
 
 
-@pytest.mark.parametrize("override", ["seed=3", "output_dir=x", "xi_q=0,10", "learner=hgg"])
+@pytest.mark.parametrize("override", ["seed=3", "output_dir=x", "env=PointNMaze", "env.name=PointNMaze",
+                                      "curriculum.xi_q=0,10", "learner=hgg"])
 def test_run_refuses_overrides_that_break_the_layout(capsys, override):
     with pytest.raises(SystemExit) as exit_info:
         se.main(["run", "--dry-run", override])
     assert exit_info.value.code == 2 and override in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("method, env, config_name, schema", [
-    ("sac", "PointNMaze", "train_dicurl", "DiCuRLConfig"), ("hgg", "FetchPickAndPlace", "train_fetch", "FetchConfig")])
-def test_grid_output_dir_interpolation_resolves_per_job(method, env, config_name, schema):
-    from hydra import compose, initialize_config_dir
-    from hydra.core.config_store import ConfigStore
+@pytest.mark.parametrize("override, nested", [
+    ("hidden_dim=256", "agent.hidden_dim=256"), ("batch_size=64", "agent.batch_size=64"),
+    ("curriculum_batch_size=64", "curriculum.batch_size=64"), ("curriculum_iterations=50", "curriculum.iterations=50"),
+    ("curriculum_every_episodes=5", "curriculum.every_episodes=5"), ("xi_q=0", "curriculum.xi_q=0"),
+    ("aim_lambda=50", "curriculum.aim_lambda=50"), ("goal_area=standard", "env.goal_area=standard"),
+    ("distance_threshold=0.1", "its env's own distance_threshold")])
+def test_run_names_the_nested_setting_of_a_flat_override(capsys, override, nested):
+    with pytest.raises(SystemExit) as exit_info:
+        se.main(["run", "--dry-run", override])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and override in err and nested in err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["curriculum.xi_q=-1"], "method=dicurl env=PointUMaze: curriculum.xi_q must be >= 0"),
+    (["--methods", "hgg"], "method=hgg env=PointUMaze: method=hgg values trajectories with DDPG's critic"),
+    (["--envs", "PointUMaze,PointNMaze", "--methods", "sac", "agent.hiden_dim=3"],
+     "Could not override 'agent.hiden_dim'"),
+    (["--envs", "PointUMaze,PointSpiral"], "Could not find 'env/PointSpiral'"),
+    (["--envs", "FetchPush", "--methods", "hgg", "agent.polyak=2"], "agent.polyak must be in [0, 1]"),
+])
+def test_run_refuses_a_bad_job_config_before_printing_or_launching(tmp_path, capsys, args, message):
+    root = tmp_path / "grid"
+    with pytest.raises(SystemExit) as exit_info:
+        se.main(["run", "--dry-run", "--root", str(root), *args])
+    out, err = capsys.readouterr()
+    assert exit_info.value.code == 2 and message in err
+    assert out == "" and not root.exists()  # refused before the command is printed or run
+
+
+@pytest.mark.parametrize("method, env", [("sac", "PointNMaze"), ("dicurl", "PointSpiralMaze"),
+                                         ("hgg", "FetchPickAndPlace")])
+def test_grid_jobs_compose_into_their_own_folders(method, env):
+    """A job of the grid, composed as its training script composes it: its ``output_dir`` and
+    Hydra's ``sweep.subdir`` resolve to the job's own folder, with the env group's settings."""
+    from hydra import compose, initialize_config_module
     from omegaconf import OmegaConf
 
-    import torchrl_dicurl.trainers as trainers
+    from torchrl_dicurl.trainers import compose_config
+    from torchrl_dicurl.trainers.config import register_schema
 
-    ConfigStore.instance().store(name=config_name.replace("train_", "") + "_schema", node=getattr(trainers, schema))
-    job = [o for o in se.sweep_command([method], [env], [1], "/runs", python="python")[3:] if not o.startswith("hydra")]
-    with initialize_config_dir(config_dir=str(REPO / "examples" / "config"), version_base=None):
-        cfg = compose(config_name=config_name, overrides=job)
-    assert OmegaConf.to_container(cfg, resolve=True)["output_dir"] == f"/runs/{env}/{method}/seed1"
+    script, config_name = se.grid_script([env])
+    command = se.sweep_command([method], [env], [1], "/runs", python="python")
+    assert command[1] == str(script)
+    job = [o for o in command[3:] if not o.startswith("hydra/launcher")]
+    cfg = compose_config(config_name, [o for o in job if not o.startswith("hydra")])
+    assert (cfg.method, cfg.env.name, cfg.seed, cfg.output_dir) == (method, env, 1, f"/runs/{env}/{method}/seed1")
+    assert cfg.curriculum.aim_lambda == (50.0 if env == "PointSpiralMaze" else 25.0)  # the env group's own
+    assert cfg.agent.algorithm == ("ddpg" if env.startswith("Fetch") else "sac")
+    register_schema()
+    with initialize_config_module("torchrl_dicurl.configs", version_base=None):
+        hydra_cfg = compose(config_name=config_name, overrides=job, return_hydra_config=True)
+    assert OmegaConf.select(hydra_cfg, "hydra.sweep.subdir") == f"{env}/{method}/seed1"
+    assert OmegaConf.select(hydra_cfg, "hydra.sweep.dir") == "/runs"
 
 
 def test_slurm_launcher_config_composes():
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
-    from hydra import compose, initialize_config_dir
-    from hydra.core.config_store import ConfigStore
+    from hydra import compose, initialize_config_module
 
-    from torchrl_dicurl.trainers import DiCuRLConfig
+    from torchrl_dicurl.trainers.config import register_schema
 
-    ConfigStore.instance().store(name="dicurl_schema", node=DiCuRLConfig)
-    with initialize_config_dir(config_dir=str(REPO / "examples" / "config"), version_base=None):
+    register_schema()
+    with initialize_config_module("torchrl_dicurl.configs", version_base=None):
         cfg = compose(config_name="train_dicurl", overrides=["hydra/launcher=dicurl_slurm"], return_hydra_config=True)
     launcher = cfg.hydra.launcher
     assert launcher._target_.endswith("SlurmLauncher")
@@ -240,15 +302,27 @@ def test_breakdown_of_synthetic_timers():
     assert tp.overhead_ratio({"a": runs, "b": [tp.Measurement("b", 100, 5.5, {})]}, "a", "b") == pytest.approx(2.0)
 
 
+def test_throughput_config_is_the_training_scripts():
+    cfg = tp.make_config(["env=PointSpiralMaze", *TINY_MAZE, "method=sac", "agent.hidden_dim=48"], "/tmp/tp")
+    assert (cfg.env.name, cfg.method, cfg.agent.hidden_dim) == ("PointSpiralMaze", "sac", 48)
+    assert cfg.curriculum.iterations == 3  # the shared overrides reach the config too
+    assert cfg.curriculum.aim_buffer_capacity == 20_000  # PointSpiralMaze's config group, as on the command line
+    assert (cfg.output_dir, cfg.resume, cfg.progress_bar) == ("/tmp/tp", False, False)
+    with pytest.raises(SystemExit):  # a bad variant is refused before any variant trains
+        tp.main(["--steps", "10", "--repeats", "1", "--variant", "method=sac", "--variant",
+                 "method=dicurl curriculum.xi_q=-1", *TINY_MAZE])
+
+
 def test_throughput_of_a_tiny_run_has_every_part(tmp_path):
-    overrides = [f"{k}={v}" for k, v in TINY.items() if k != "progress_bar"]
-    overrides += ["total_steps=200", "num_threads=1", "frames_per_batch=50"]
+    overrides = [*TINY_MAZE, "num_threads=1"]
     results = tp.alternate(["method=dicurl"], overrides, steps=200, repeats=1)
     (measurement,) = results["method=dicurl"]
     assert measurement.env_steps >= 200 and measurement.wall_s > 0
     for timer in ("collection", "sac_update", "hook/sample", "hook/AIMHook", "hook/CurriculumHook",
                   "goal_proposal", "hook/EvaluationHook", "checkpoint"):
         assert measurement.timers.get(timer, 0.0) > 0.0, timer
+    # the goal selection runs inside the curriculum refresh, after its Eq. 11 steps
+    assert measurement.timers["goal_proposal"] < measurement.timers["hook/CurriculumHook"]
     parts = tp.breakdown(measurement.timers, measurement.wall_s)
     assert set(parts) == {*tp.CATEGORIES, tp.OTHER} and all(v >= 0.0 for v in parts.values())
     assert sum(parts.values()) == pytest.approx(measurement.wall_s, rel=1e-6)
@@ -257,12 +331,20 @@ def test_throughput_of_a_tiny_run_has_every_part(tmp_path):
     text = tp.report(results, command="python benchmarks/throughput.py", baseline="method=dicurl",
                      overrides=overrides, load=(0.0, 0.0))
     assert "Git commit:" in text and "CPU cores" in text and "| `method=dicurl` | 1 | 200 |" in text
+    assert "- Shared settings: PointUMaze, SAC 2 x 32, batch 32" in text
+    assert "curriculum 3 Eq. 11 steps at batch 64" in text
     assert all(part in text for part in tp.CATEGORIES)
 
 
-def _with_config(run: Path, **config) -> Path:
+def _with_config(run: Path, **settings) -> Path:
+    """Sets ``settings`` in a fake run's config: by nested name (``curriculum__xi_q`` for
+    ``curriculum.xi_q``) in a nested config, by flat name in a flat one."""
     summary = json.loads((run / "summary.json").read_text())
-    summary["config"].update(output_dir=str(run), **config)
+    config = summary["config"]
+    config["output_dir"] = str(run)
+    for key, value in settings.items():
+        node, _, name = key.rpartition("__")
+        (config.setdefault(node, {}) if node else config)[name] = value
     (run / "summary.json").write_text(json.dumps(summary))
     return run
 
@@ -270,19 +352,40 @@ def _with_config(run: Path, **config) -> Path:
 def test_report_warns_when_a_group_pools_different_settings(tmp_path):
     root = tmp_path / "grid"
     for seed, lam in ((0, 10.0), (1, 50.0)):
-        _with_config(write_fake_run(root / f"seed{seed}", "PointUMaze", "dicurl", seed, 10_000, None), aim_lambda=lam)
+        _with_config(write_fake_run(root / f"seed{seed}", "PointUMaze", "dicurl", seed, 10_000, None),
+                     curriculum__aim_lambda=lam, agent__hidden_dim=256)
     report, *_ = se.write_report([root], tmp_path / "out", plot=False)
-    assert "Warning, pooled runs with different settings: PointUMaze / dicurl: aim_lambda differs (10.0, 50.0)" in (
-        report.read_text())
+    warnings = [line for line in report.read_text().splitlines() if line.startswith("- Warning")]
+    assert warnings == [
+        "- Warning, pooled runs with different settings: "
+        "PointUMaze / dicurl: curriculum.aim_lambda differs (10.0, 50.0)"]
 
 
-def test_ablations_are_rows_of_their_own(tmp_path):
+def test_flat_and_nested_configs_are_compared_setting_by_setting(tmp_path):
+    """A run of the committed kind (flat config) pooled with one of today's (nested config):
+    only the setting that really differs is reported, under its nested name."""
     root = tmp_path / "grid"
+    _with_config(write_fake_run(root / "old", "PointUMaze", "dicurl", 0, 10_000, None, flat=True),
+                 hidden_dim=256, batch_size=256, curriculum_batch_size=700, curriculum_iterations=50, aim_lambda=25.0)
+    _with_config(write_fake_run(root / "new", "PointUMaze", "dicurl", 1, 12_000, None),
+                 agent__hidden_dim=256, agent__batch_size=256, curriculum__batch_size=700, curriculum__iterations=300,
+                 curriculum__aim_lambda=25.0)
+    report, *_ = se.write_report([root], tmp_path / "out", plot=False)
+    warnings = [line for line in report.read_text().splitlines() if line.startswith("- Warning")]
+    assert warnings == [
+        "- Warning, pooled runs with different settings: "
+        "PointUMaze / dicurl: curriculum.iterations differs (300, 50)"]
+
+
+@pytest.mark.parametrize("flat", [False, True], ids=["nested", "flat"])
+def test_ablations_are_rows_of_their_own(tmp_path, flat):
+    root = tmp_path / "grid"
+    prefix = "" if flat else "curriculum__"
     for name, (to_10, weights) in {"full": (20_000, {}), "no_q": (40_000, {"xi_q": 0.0}),
                                    "no_aim": (None, {"xi_r": 0}), "sac": (30_000, {"xi_q": 0.0})}.items():
         method = "sac" if name == "sac" else "dicurl"
-        _with_config(write_fake_run(root / name, "PointUMaze", method, 0, 10_000, to_10),
-                     **{"xi_q": 10.0, "xi_r": 1.0, **weights})
+        weights = {f"{prefix}{k}": v for k, v in {"xi_q": 10.0, "xi_r": 1.0, **weights}.items()}
+        _with_config(write_fake_run(root / name, "PointUMaze", method, 0, 10_000, to_10, flat=flat), **weights)
     report, table2, *_ = se.write_report([root], tmp_path / "out", plot=False)
     text = report.read_text()
     assert "Warning" not in text  # nothing pooled: each ablation is its own method
@@ -295,10 +398,12 @@ def test_ablations_are_rows_of_their_own(tmp_path):
             "full": "dicurl", "no_q": "dicurl_no_q", "no_aim": "dicurl_no_aim", "sac": "sac"}
 
 
-def test_standard_area_fetch_runs_are_a_task_of_their_own(tmp_path):
+@pytest.mark.parametrize("flat", [False, True], ids=["nested", "flat"])
+def test_standard_area_fetch_runs_are_a_task_of_their_own(tmp_path, flat):
     root = tmp_path / "grid"
+    key = "goal_area" if flat else "env__goal_area"
     for name, (area, to_10) in {"hard": ("hard", None), "standard": ("standard", 20_000)}.items():
-        _with_config(write_fake_run(root / name, "FetchPush", "ddpg_her", 0, 10_000, to_10), goal_area=area)
+        _with_config(write_fake_run(root / name, "FetchPush", "ddpg_her", 0, 10_000, to_10, flat=flat), **{key: area})
     report, *_ = se.write_report([root], tmp_path / "out", plot=False)
     assert "Warning" not in report.read_text()  # not pooled: two tasks, one run each
     with open(tmp_path / "out" / "per_seed.csv") as f:
@@ -328,15 +433,17 @@ def test_docstring_examples_run(module):
 
 def test_fetch_contact_reads_a_fetch_run_checkpoint(tmp_path):
     import fetch_contact as fc
-    from test_fetch import tiny_cfg
 
-    from torchrl_dicurl.trainers import FetchRun, train_fetch
+    from torchrl_dicurl.trainers import Run, compose_config, train
     from torchrl_dicurl.viz.runs import load_run
 
-    cfg = tiny_cfg(tmp_path, learner="hgg")
-    train_fetch(cfg)
+    cfg = compose_config("train_fetch", ["method=hgg", *TINY_FETCH, "checkpoint_every_steps=100",
+                                         "progress_bar=false", f"output_dir={tmp_path / 'run'}", "total_steps=300"])
+    train(cfg)
     with load_run(cfg.output_dir) as run:
-        assert isinstance(run, FetchRun) and run.trainer.collected_frames == 300
+        assert isinstance(run, Run) and run.trainer.collected_frames == 300
+        assert (run.cfg.method, run.cfg.env.name) == ("hgg", "FetchPush")
+        assert type(run.proposer).__name__ == "HGGGoalProposer"
         obs = run.eval_env.reset()
         # the slice read as "object relative to gripper" is that: object position - gripper position
         torch.testing.assert_close(obs["observation"][fc.OBJECT_REL_POS], obs["achieved_goal"] - obs["observation"][:3])

@@ -129,7 +129,7 @@ def make_sac_loss(
     alpha_init: float = 0.3,
     alpha_range: tuple[float, float] | None = (0.001, 0.5),
 ) -> tuple[SACLoss, SoftUpdate]:
-    """TorchRL's SAC loss (twin critics, learned temperature, target entropy -|A|).
+    """TorchRL's SAC loss (twin critics, learned temperature, target entropy ``-|A|``).
 
     Args:
         actor: the policy from :func:`make_sac_networks`.

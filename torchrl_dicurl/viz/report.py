@@ -14,7 +14,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
-from torchrl_dicurl.envs.layouts import get_maze
+from torchrl_dicurl.envs.layouts import MAZES, get_maze
 from torchrl_dicurl.viz.curriculum import (
     diffusion_chain,
     load_curriculum_goals,
@@ -115,6 +115,9 @@ def write_plots(
     for run_dir, name in zip(run_dirs, run_names(run_dirs)):
         summary = load_summary(run_dir)
         title = f"{summary['env']} {summary['method']} seed {summary['seed']}"
+        if summary["env"] not in MAZES:  # the curriculum and map figures draw a maze
+            logger.warning("%s is not a maze run: only its success curve is drawn", run_dir)
+            continue
         if (run_dir / "curriculum_goals.csv").is_file():
             written.append(_save(_curriculum_figure(run_dir, title), out / f"{name}_curriculum.png", dpi))
         if latest_checkpoint(run_dir) is None:

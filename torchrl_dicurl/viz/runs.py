@@ -6,6 +6,7 @@ curriculum methods, ``curriculum_goals.csv``.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import tempfile
@@ -16,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from torchrl_dicurl.trainers.assemble import Run, build_run
-from torchrl_dicurl.trainers.config import TrainConfig
+from torchrl_dicurl.trainers.config import AgentConfig, CurriculumConfig, EnvConfig, TrainConfig
 from torchrl_dicurl.trainers.run_dir import VerifiedCheckpointRotation
 
 logger = logging.getLogger(__name__)
@@ -25,6 +26,7 @@ __all__ = [
     "NotARunDirError",
     "check_run_dir",
     "config_value",
+    "nested_names",
     "group_runs",
     "latest_checkpoint",
     "load_run",
@@ -104,22 +106,53 @@ def _config(summary: dict[str, Any], output_dir: str, device: str) -> TrainConfi
     return TrainConfig(**{**values, "output_dir": output_dir, "device": device, "progress_bar": False})
 
 
+FLAT_RENAMES = {
+    "env": "env.name", "env_kwargs": "env.kwargs", "goal_area": "env.goal_area", "learner": "method",
+    "curriculum_every_episodes": "curriculum.every_episodes", "curriculum_iterations": "curriculum.iterations",
+    "curriculum_batch_size": "curriculum.batch_size", "curriculum_goal_noise": "curriculum.goal_noise",
+    "curriculum_aim_goal": "curriculum.aim_goal",
+}
+"""Settings of the flat ``DiCuRLConfig`` / ``FetchConfig`` (before the config was nested, commit
+9293765) whose nested name is not ``<node>.<the same name>``."""
+
+
+def nested_names() -> dict[str, str]:
+    """Setting name in the flat configs before they were nested -> its nested name.
+
+    Examples:
+        >>> names = nested_names()
+        >>> names["hidden_dim"], names["batch_size"], names["curriculum_batch_size"], names["learner"], names["seed"]
+        ('agent.hidden_dim', 'agent.batch_size', 'curriculum.batch_size', 'method', 'seed')
+    """
+    nodes = {"env": EnvConfig, "curriculum": CurriculumConfig, "agent": AgentConfig}
+    names: dict[str, str] = {}
+    for node, schema in nodes.items():  # the agent's last: the flat batch_size was the agent's
+        names.update({f.name: f"{node}.{f.name}" for f in dataclasses.fields(schema)})
+    names.update({f.name: f.name for f in dataclasses.fields(TrainConfig) if f.name not in nodes})  # the run's own
+    return {**names, **FLAT_RENAMES}
+
+
 def config_value(summary: dict[str, Any], path: str, default: Any = None) -> Any:
     """A setting of a run's ``config``, by its nested path (``"curriculum.xi_q"``).
 
-    Runs written before the config was nested hold it flat; the last part of the path
-    (``"xi_q"``) finds the setting there.
+    Runs written before the config was nested hold it flat; :func:`nested_names` finds the
+    setting there under its flat name (``curriculum.iterations`` was ``curriculum_iterations``).
 
     Examples:
         >>> config_value({"config": {"curriculum": {"xi_q": 0.0}}}, "curriculum.xi_q")
         0.0
-        >>> config_value({"config": {"xi_q": 0.0}}, "curriculum.xi_q")  # an older, flat config
-        0.0
+        >>> flat = {"config": {"xi_q": 0.0, "batch_size": 256, "curriculum_batch_size": 700}}  # an older config
+        >>> config_value(flat, "curriculum.xi_q"), config_value(flat, "curriculum.batch_size")
+        (0.0, 700)
     """
-    node: Any = summary.get("config", {})
+    config = summary.get("config", {})
+    if not isinstance(config.get("env"), dict):  # flat
+        flat = {nested: name for name, nested in nested_names().items()}.get(path)
+        return config.get(flat, default) if flat is not None else default
+    node: Any = config
     for part in path.split("."):
         if not isinstance(node, dict) or part not in node:
-            return summary.get("config", {}).get(path.rsplit(".", 1)[-1], default)
+            return default
         node = node[part]
     return node
 

@@ -128,8 +128,9 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
     Keyword Args:
         training: the Eq. 11 steps each refresh starts with; ``None``: the model is trained
             elsewhere and a refresh only samples it.
-        goal_low, goal_high: goal-space bounds (floats or ``(d,)``); default to the
-            diffusion model's; without any, goals are not clipped.
+        goal_low: lower bound of the goal space (a float or ``(d,)``); both bounds default
+            to the diffusion model's; without any, goals are not clipped.
+        goal_high: upper bound of the goal space.
         noise_std: std of the noise added to picked goals. Defaults to 0.5 (authors).
         cost: edge cost of the selection, ``"spread"`` (Eq. 12), ``"distance"`` or a
             callable; see :func:`~torchrl_dicurl.curriculum.select_curriculum_goals`.
@@ -244,8 +245,12 @@ class FinalStateGoalProposer(_DiffusionPoolProposer):
         diffusion: a :class:`~torchrl_dicurl.modules.GoalDiffusion`.
 
     Keyword Args:
-        training, goal_low, goal_high, noise_std, capacity, refresh_every: as for
-            :class:`DiffusionGoalProposer`.
+        training: as for :class:`DiffusionGoalProposer`.
+        goal_low: as for :class:`DiffusionGoalProposer`.
+        goal_high: as for :class:`DiffusionGoalProposer`.
+        noise_std: as for :class:`DiffusionGoalProposer`.
+        capacity: as for :class:`DiffusionGoalProposer`.
+        refresh_every: as for :class:`DiffusionGoalProposer`.
 
     Examples:
         >>> import torch

@@ -32,7 +32,8 @@ class HGGGoalProposer(PoolGoalProposer):
         goal_dim: goal dimension (3 on Fetch).
 
     Keyword Args:
-        goal_low, goal_high: goal-space bounds; goals are clipped to them.
+        goal_low: lower bound of the goal space; goals are clipped to the bounds.
+        goal_high: upper bound of the goal space.
         c: weight of the initial-state distance (HGG: 3).
         L: Lipschitz constant of the value term (HGG: 5).
         gamma: the agent's discount (0.98 on Fetch).

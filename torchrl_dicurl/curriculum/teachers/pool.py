@@ -37,8 +37,9 @@ class PoolGoalProposer(GoalProposer):
         goal_dim: goal dimension.
 
     Keyword Args:
-        goal_low, goal_high: bounds of the goal space (floats or ``(d,)``); with neither,
+        goal_low: lower bound of the goal space (a float or ``(d,)``); with neither bound,
             goals are not clipped.
+        goal_high: upper bound of the goal space.
         noise_std: std of the Gaussian noise added to each picked goal.
         capacity: most goals the pool holds; fixed so a refresh can write in place.
         refresh_every: finished episodes between refreshes (``None``: never).
