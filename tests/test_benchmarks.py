@@ -22,22 +22,15 @@ sys.path.insert(0, str(REPO / "benchmarks"))  # benchmarks/ holds scripts, not a
 import sample_efficiency as se  # noqa: E402
 import throughput as tp  # noqa: E402
 from paper_numbers import PAPER_STEPS_TO_SUCCESS  # noqa: E402
-
-TINY_MAZE = (
-    "agent.hidden_dim=32", "agent.num_layers=2", "agent.batch_size=32", "agent.init_random_steps=100",
-    "agent.frames_per_batch=50", "agent.buffer_capacity=5000", "curriculum.denoiser_hidden_dim=32",
-    "curriculum.every_episodes=1", "curriculum.iterations=3", "curriculum.batch_size=64",
-    "curriculum.pool_trajectories=10", "curriculum.n_desired_goals=5", "curriculum.aim_every_steps=100",
-    "curriculum.aim_batch_size=32", "eval_every_steps=100", "eval_episodes=2", "checkpoint_every_steps=100",
-)
-"""A maze run in which every part of Algorithm 2 runs within 200 steps, as command-line overrides."""
+from conftest import TINY_MAZE  # noqa: E402
 
 TINY_FETCH = (
     "agent.hidden_dim=16", "agent.num_layers=2", "agent.batch_size=16", "agent.updates_per_step=0.1",
     "agent.buffer_capacity=1000", "curriculum.pool_trajectories=10", "curriculum.n_desired_goals=2",
     "curriculum.every_episodes=1", "curriculum.pool_min_displacement=0.0", "eval_every_steps=50", "eval_episodes=1",
 )
-"""The same for the Fetch recipe (a random policy seldom moves the object: pool every episode)."""
+"""A Fetch run for the grid tests, smaller than conftest's (a random policy seldom moves the
+object: pool every episode)."""
 
 BUDGET = 60_000
 FAKE_RUNS = {  # (env, method, seed): (steps to 0.3, steps to 1.0)

@@ -5,21 +5,27 @@ to ``task_goal`` and writes a curriculum goal ``g_c`` from a
 :class:`~torchrl_dicurl.curriculum.GoalProposer` into ``desired_goal``, the key the policy
 reads (Algorithm 2, lines 5-7). At each step it carries ``g_c`` into ``next`` and recomputes
 reward, success and termination against it, so the replay buffer stores transitions
-``(s_t, a_t, r_t, s_{t+1}, g_c)`` (line 9).
+``(s_t, a_t, r_t, s_{t+1}, g_c)`` (line 9). Reward and success radius are the env's own
+where a gymnasium goal env under the transform has them (``compute_reward``,
+``distance_threshold``), so a task keeps its reward when its goals change.
 """
 from __future__ import annotations
 
 import contextlib
 import logging
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import Tensor
-from torchrl.data import Categorical, Composite, TensorSpec, Unbounded
+from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
+from torchrl.envs import EnvBase, ParallelEnv, SerialEnv, TransformedEnv
+from torchrl.envs.libs.gym import GymWrapper
 
 from torchrl_dicurl.transforms._keyed import KeyedTransform
 
@@ -83,7 +89,7 @@ class CurriculumGoalTransform(KeyedTransform):
     curriculum goal the transform recomputes:
 
     * ``reward = reward_fn(next achieved_goal, curriculum goal)``, cast to the env's
-      reward dtype and shape;
+      reward dtype and shape (by default the env's own reward, see below);
     * ``is_success = ||achieved_goal - curriculum goal|| <= distance_threshold``, always
       written (in the env's dtype and shape if the env has the key, else a bool
       ``(*batch, 1)`` entry that this transform adds to the observation spec);
@@ -94,10 +100,30 @@ class CurriculumGoalTransform(KeyedTransform):
       built with their own goal termination off, e.g.
       ``make_env(..., terminate_on_success=False)``).
 
+    **The env's own reward and success radius.** Unless given, both are read at first use
+    from the gymnasium env under the transform (a :class:`~torchrl.envs.GymEnv` /
+    :class:`~torchrl.envs.GymWrapper`, also under other transforms or inside a
+    :class:`~torchrl.envs.SerialEnv`; the ``unwrapped`` env):
+
+    * ``distance_threshold``: its ``distance_threshold`` attribute (gymnasium-robotics'
+      Fetch: 0.05; this library's mazes: 0.5). Envs without one (gymnasium-robotics'
+      Point/AntMaze hard-code 0.45; non-gymnasium envs; a ParallelEnv, whose envs live in
+      other processes) raise a ``ValueError`` at the first reset: pass
+      ``distance_threshold=``.
+    * ``reward_fn``: its ``compute_reward(achieved_goal, goal, info)`` (numpy, batched over
+      leading dims, as gymnasium-robotics' GoalEnvs have it), e.g. Fetch's
+      ``-(d > 0.05)`` or PointMaze's ``1(d <= 0.45)``. Envs without one, and this
+      library's sparse mazes (whose ``compute_reward`` is the same ``-(d > 0.5)``), get
+      :func:`sparse_goal_reward` at ``distance_threshold`` computed in torch, with no
+      numpy round trip; so does a ParallelEnv under the transform, with a warning.
+
     **Specs.** ``task_goal`` gets a copy of the env's ``desired_goal`` spec, and the
     ``desired_goal`` spec is kept: curriculum goals must lie inside it (the mazes' spec is
     the maze box), so give the proposer the same ``goal_low`` / ``goal_high``.
     ``check_env_specs`` catches goals outside it. Reward and done specs are unchanged.
+    If the spec has no finite bounds and the proposer none either (a
+    :class:`~torchrl_dicurl.curriculum.PoolGoalProposer` with ``goal_low=None``), curriculum
+    goals are not clipped anywhere: the transform warns once.
 
     **Evaluation.** With :attr:`enabled` set to ``False`` (or inside
     ``with transform.disabled():``), ``desired_goal`` stays the env's own goal, reward,
@@ -110,7 +136,8 @@ class CurriculumGoalTransform(KeyedTransform):
     reset) and inside each worker. ``desired_goal`` is registered in the state spec, so
     batched envs send the curriculum goal to their workers at each step. Inside
     :class:`~torchrl.envs.ParallelEnv` workers each process holds its own copy of the
-    proposer: to let ``refresh`` in the main process reach them, call
+    proposer: to let ``refresh`` (and changes of a pool teacher's ``noise_std``, a buffer
+    written in place) in the main process reach them, call
     ``proposer.share_memory()`` and pass the proposer through ``create_env_kwargs`` as a
     *list* with one dict per worker (tensors in those arguments are shared with the
     workers; ParallelEnv deep-copies a single dict, and a proposer captured in a lambda
@@ -135,9 +162,10 @@ class CurriculumGoalTransform(KeyedTransform):
         task_goal_key: where the env's own goal is kept. Defaults to ``"task_goal"``.
         reward_key: Defaults to ``"reward"``.
         success_key: Defaults to ``"is_success"``.
-        distance_threshold: success radius (the mazes' 0.5).
-        reward_fn: ``(achieved_goal, goal) -> reward (..., 1)``; defaults to the mazes'
-            sparse ``-(||ag - g|| > distance_threshold)``.
+        distance_threshold: success radius; ``None`` (default): the env's own (see above).
+        reward_fn: ``(achieved_goal, goal) -> reward (..., 1)``; ``None`` (default): the
+            env's own ``compute_reward``, else the sparse
+            ``-(||ag - g|| > distance_threshold)`` (see above).
         terminate_on_success: end the episode when the curriculum goal is reached (the
             authors' setting). Defaults to ``True``.
 
@@ -150,14 +178,16 @@ class CurriculumGoalTransform(KeyedTransform):
         >>> from torchrl_dicurl.curriculum import GoalProposer
         >>> from torchrl_dicurl.envs import make_env
         >>> class StartGoal(GoalProposer):  # a curriculum goal at the maze start
-        ...     def propose(self, task_goal):
+        ...     def propose(self, task_goal, achieved_goal=None):
         ...         return torch.zeros_like(task_goal)
         >>> transform = CurriculumGoalTransform(StartGoal())
         >>> env = make_env("PointUMaze", seed=0).append_transform(transform)
         >>> check_env_specs(env)
         >>> td = env.reset()
-        >>> td["desired_goal"], td["task_goal"]
-        (tensor([0., 0.]), tensor([0., 8.]))
+        >>> td["desired_goal"], td["task_goal"], td["curriculum_goal_id"]
+        (tensor([0., 0.]), tensor([0., 8.]), tensor([-1]))
+        >>> transform.distance_threshold  # the maze's own success radius
+        0.5
         >>> td = env.step(td.set("action", torch.zeros(2)))  # stay at the start
         >>> td["next", "desired_goal"], td["next", "reward"], td["next", "terminated"]
         (tensor([0., 0.]), tensor([0.]), tensor([True]))
@@ -197,18 +227,18 @@ class CurriculumGoalTransform(KeyedTransform):
         task_goal_key: NestedKey = "task_goal",
         reward_key: NestedKey = "reward",
         success_key: NestedKey = "is_success",
-        distance_threshold: float = 0.5,
+        distance_threshold: float | None = None,
         reward_fn: RewardFn | None = None,
         terminate_on_success: bool = True,
     ) -> None:
         super().__init__()
-        if distance_threshold < 0:
-            raise ValueError(f"distance_threshold must be >= 0, got {distance_threshold}.")
         self.proposer = proposer
-        self.distance_threshold = float(distance_threshold)
+        self.distance_threshold = distance_threshold
         self.reward_fn = reward_fn
         self.terminate_on_success = terminate_on_success
         self.enabled = True
+        self._warned_unclipped = self._warned_reward = False
+        self._env_task_cache: EnvGoalTask | None = None
         self.set_keys(
             desired_goal=desired_goal_key,
             achieved_goal=achieved_goal_key,
@@ -221,6 +251,77 @@ class CurriculumGoalTransform(KeyedTransform):
     def _keys_changed(self) -> None:
         self.in_keys = [self._keys.achieved_goal, self._keys.desired_goal]
         self.out_keys = [self._keys.desired_goal, self._keys.task_goal, self._keys.goal_id]
+
+    @property
+    def distance_threshold(self) -> float:
+        """The success radius: the one given, else the env's own ``distance_threshold``.
+
+        Raises:
+            ValueError: none was given and the env has none.
+        """
+        if self._distance_threshold is not None:
+            return self._distance_threshold
+        task = self._env_task()
+        if task.distance_threshold is None:
+            raise ValueError(
+                f"CurriculumGoalTransform needs a success radius and {task.name} has no "
+                "`distance_threshold` attribute to read it from (gymnasium-robotics' mazes hard-code "
+                "0.45; a ParallelEnv's envs are out of reach): pass "
+                "CurriculumGoalTransform(..., distance_threshold=...)."
+            )
+        return task.distance_threshold
+
+    @distance_threshold.setter
+    def distance_threshold(self, value: float | None) -> None:
+        if value is not None and not value >= 0:
+            raise ValueError(f"distance_threshold must be >= 0 (or None: the env's own), got {value}.")
+        self._distance_threshold = None if value is None else float(value)
+
+    @property
+    def reward_fn(self) -> RewardFn:
+        """``(achieved_goal, goal) -> (..., 1)`` reward: the one given, else the env's own."""
+        if self._reward_fn is not None:
+            return self._reward_fn
+        task = self._env_task()
+        if task.reward_fn is not None:
+            return task.reward_fn
+        if task.out_of_reach and not self._warned_reward:
+            self._warned_reward = True
+            warnings.warn(
+                f"CurriculumGoalTransform cannot read the reward of {task.name}'s envs (they live in its "
+                "workers) and uses the sparse -(d > distance_threshold): pass reward_fn= for the envs' own, "
+                "or put the transform inside the workers.",
+                UserWarning,
+                stacklevel=2,
+            )
+        threshold = self.distance_threshold
+        return lambda achieved, goal: sparse_goal_reward(achieved, goal, threshold)
+
+    @reward_fn.setter
+    def reward_fn(self, value: RewardFn | None) -> None:
+        if value is not None and not callable(value):
+            raise TypeError(f"reward_fn must be callable (or None: the env's own), got {type(value).__name__}.")
+        self._reward_fn = value
+
+    def _env_task(self) -> EnvGoalTask:
+        """What the env under the transform says about its goals, read once per parent."""
+        if self._env_task_cache is None:
+            self._env_task_cache = EnvGoalTask.from_env(self.parent)
+        return self._env_task_cache
+
+    def set_container(self, container: Any) -> None:
+        self._env_task_cache = None  # a new parent may be another env
+        super().set_container(container)
+
+    def reset_parent(self) -> None:
+        self._env_task_cache = None
+        super().reset_parent()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the cache holds the gymnasium env's bound compute_reward: workers read their own env
+        state = super().__getstate__()
+        state["_env_task_cache"] = None
+        return state
 
     @contextlib.contextmanager
     def disabled(self) -> Iterator[CurriculumGoalTransform]:
@@ -331,10 +432,7 @@ class CurriculumGoalTransform(KeyedTransform):
 
     def _write_reward(self, next_tensordict: TensorDictBase, achieved: Tensor, goal: Tensor) -> None:
         env_reward = _require(next_tensordict, self._keys.reward, "next")
-        if self.reward_fn is None:
-            reward = sparse_goal_reward(achieved, goal, self.distance_threshold)
-        else:
-            reward = self.reward_fn(achieved, goal)
+        reward = self.reward_fn(achieved, goal)
         if reward.numel() != env_reward.numel():
             raise ValueError(
                 f"reward_fn returned shape {tuple(reward.shape)}, expected the env's reward "
@@ -364,6 +462,7 @@ class CurriculumGoalTransform(KeyedTransform):
         keys = self._keys
         goal_spec = _require_spec(observation_spec, keys.desired_goal)
         _require_spec(observation_spec, keys.achieved_goal)
+        self._warn_if_unclipped(goal_spec)
         observation_spec[keys.task_goal] = goal_spec.clone()
         observation_spec[keys.goal_id] = _goal_id_spec(observation_spec.shape, goal_spec.device)
         if keys.success not in observation_spec.keys(True, True):
@@ -374,6 +473,20 @@ class CurriculumGoalTransform(KeyedTransform):
                 device=goal_spec.device,
             )
         return observation_spec
+
+    def _warn_if_unclipped(self, goal_spec: TensorSpec) -> None:
+        """Warns once if neither the goal spec nor the proposer bounds the curriculum goals."""
+        proposer_unbounded = hasattr(self.proposer, "goal_low") and self.proposer.goal_low is None
+        if self._warned_unclipped or not proposer_unbounded or finite_goal_bounds(goal_spec) is not None:
+            return
+        self._warned_unclipped = True
+        warnings.warn(
+            f"the env's {self._keys.desired_goal!r} spec has no finite bounds and "
+            f"{type(self.proposer).__name__} has no goal_low / goal_high: curriculum goals are left "
+            "unclipped. Give the proposer the goal space's bounds.",
+            UserWarning,
+            stacklevel=2,
+        )
 
     def transform_input_spec(self, input_spec: Composite) -> Composite:
         """Registers ``desired_goal`` and its id as state, so batched envs pass them to each step."""
@@ -392,9 +505,119 @@ class CurriculumGoalTransform(KeyedTransform):
     def extra_repr(self) -> str:
         return (
             f"proposer={type(self.proposer).__name__}, enabled={self.enabled}, "
-            f"distance_threshold={self.distance_threshold}, "
+            f"distance_threshold={self._distance_threshold if self._distance_threshold is not None else 'env'}, "
             f"terminate_on_success={self.terminate_on_success}"
         )
+
+
+@dataclass
+class EnvGoalTask:
+    """What a goal env says about its task: its success radius and reward, where it has them.
+
+    Read from the gymnasium env under a TorchRL env (through transforms and
+    :class:`~torchrl.envs.SerialEnv`; see :func:`find_gym_env`).
+
+    Attributes:
+        name: the env, for messages (the gymnasium id, else the class).
+        distance_threshold: its ``distance_threshold`` attribute, or ``None``.
+        reward_fn: its ``compute_reward`` on tensors, or ``None`` where the torch
+            :func:`sparse_goal_reward` gives the same numbers (this library's sparse mazes)
+            or the env has no ``compute_reward``.
+        out_of_reach: the envs are a :class:`~torchrl.envs.ParallelEnv`'s, in other
+            processes: whatever they have, it cannot be read.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> task = EnvGoalTask.from_env(make_env("PointUMaze"))
+        >>> task.distance_threshold, task.reward_fn
+        (0.5, None)
+    """
+
+    name: str
+    distance_threshold: float | None = None
+    reward_fn: RewardFn | None = None
+    out_of_reach: bool = False
+
+    @classmethod
+    def from_env(cls, env: EnvBase | None) -> EnvGoalTask:
+        if env is None:
+            return cls("no env (the transform is in none)")
+        gym_env = find_gym_env(env)
+        if gym_env is None:
+            base = env.base_env if isinstance(env, TransformedEnv) else env
+            return cls(f"the {type(base).__name__} (no gymnasium env found under the transform)",
+                       out_of_reach=isinstance(base, ParallelEnv))
+        spec_id = getattr(getattr(gym_env, "spec", None), "id", None)
+        name = f"{spec_id or type(gym_env).__name__} ({type(gym_env).__module__}.{type(gym_env).__qualname__})"
+        threshold = getattr(gym_env, "distance_threshold", None)
+        compute_reward = getattr(gym_env, "compute_reward", None)
+        if compute_reward is None or _is_sparse_maze(gym_env):
+            reward_fn = None
+        else:
+            reward_fn = _tensor_reward(compute_reward)
+        return cls(name, None if threshold is None else float(threshold), reward_fn)
+
+
+def find_gym_env(env: EnvBase | None) -> Any | None:
+    """The unwrapped gymnasium env under a TorchRL env, or ``None``.
+
+    Looks through :class:`~torchrl.envs.TransformedEnv` and into the first env of a
+    :class:`~torchrl.envs.SerialEnv` (starting it if need be); a
+    :class:`~torchrl.envs.ParallelEnv`'s envs live in other processes, so none is found there.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> type(find_gym_env(make_env("PointUMaze"))).__name__
+        'PointMazeEnv'
+    """
+    while env is not None:
+        if isinstance(env, TransformedEnv):
+            env = env.base_env
+        elif isinstance(env, GymWrapper):
+            return env._env.unwrapped
+        elif isinstance(env, SerialEnv):
+            if env.is_closed:
+                env.start()  # builds its envs, as its first reset would
+            # read __dict__: SerialEnv forwards unknown attributes to its envs
+            envs = env.__dict__.get("_envs")
+            env = envs[0] if envs else None
+        else:
+            return None
+    return None
+
+
+def _is_sparse_maze(gym_env: Any) -> bool:
+    from torchrl_dicurl.envs.point_maze import PointMazeEnv  # the envs package imports mujoco
+
+    return isinstance(gym_env, PointMazeEnv) and gym_env.reward_type == "sparse"
+
+
+def _tensor_reward(compute_reward: Callable[..., Any]) -> RewardFn:
+    """A gymnasium-robotics ``compute_reward(ag, g, info)`` on tensors, ``(..., 1)``."""
+
+    def reward(achieved_goal: Tensor, goal: Tensor) -> Tensor:
+        value = compute_reward(achieved_goal.detach().cpu().numpy(), goal.detach().cpu().numpy(), {})
+        return torch.as_tensor(np.asarray(value), device=achieved_goal.device).reshape(*achieved_goal.shape[:-1], 1)
+
+    return reward
+
+
+def finite_goal_bounds(spec: TensorSpec) -> tuple[Tensor, Tensor] | None:
+    """``(low, high)`` of a bounded spec whose bounds are all finite, else ``None``.
+
+    Examples:
+        >>> from torchrl.data import Bounded, Unbounded
+        >>> finite_goal_bounds(Bounded(low=-2.0, high=10.0, shape=(2,)))
+        (tensor([-2., -2.]), tensor([10., 10.]))
+        >>> finite_goal_bounds(Unbounded(shape=(2,))) is None
+        True
+    """
+    if not isinstance(spec, Bounded):
+        return None
+    low, high = spec.space.low, spec.space.high
+    if not (torch.isfinite(low).all() and torch.isfinite(high).all()):
+        return None
+    return low.clone(), high.clone()
 
 
 def add_state_specs(input_spec: Composite, specs: dict[NestedKey, TensorSpec]) -> Composite:

@@ -67,7 +67,7 @@ class ResidualGoalTransform(KeyedTransform):
         >>> from torchrl_dicurl.envs import make_env
         >>> from torchrl_dicurl.transforms import CurriculumGoalTransform
         >>> class StartGoal(GoalProposer):  # a curriculum goal at the maze start
-        ...     def propose(self, task_goal):
+        ...     def propose(self, task_goal, achieved_goal=None):
         ...         return torch.zeros_like(task_goal)
         >>> env = make_env("PointUMaze", seed=0, terminate_on_success=False)
         >>> env = env.append_transform(CurriculumGoalTransform(StartGoal(), terminate_on_success=False))
