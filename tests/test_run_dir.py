@@ -78,3 +78,26 @@ def test_staging_leftovers_of_interrupted_saves_are_removed(tiny_config):
     (leftover / "half-written").write_text("x")
     build_run(cfg)
     assert not leftover.exists()
+
+
+def test_a_resumed_run_ends_the_cut_episode_and_restores_the_envs_generators(tiny_config):
+    from torchrl_dicurl.envs import gym_unwrapped
+
+    first = build_run(tiny_config("total_steps=150", "checkpoint_every_steps=150"))  # 100-step episodes
+    first.trainer.train()  # the checkpoint at 150 cuts the second episode after 50 steps
+    eval_rng = gym_unwrapped(first.eval_env).np_random.bit_generator.state
+    train_rng = gym_unwrapped(first.train_env).np_random.bit_generator.state
+    assert not first.replay_buffer.storage.get(149)["next", "done"].any()
+
+    second = build_run(tiny_config("total_steps=300", "checkpoint_every_steps=150"))
+    assert resume_if_possible(second) and second.trainer.collected_frames == 150
+    assert gym_unwrapped(second.eval_env).np_random.bit_generator.state == eval_rng
+    assert gym_unwrapped(second.train_env).np_random.bit_generator.state == train_rng
+    cut = second.replay_buffer.storage.get(149)
+    assert cut["next", "truncated"].all() and cut["next", "done"].all()  # HER will not join it to the next
+    second.trainer.train()
+    pool = second.trainer._modules["curriculum"].pool
+    horizon = gym_unwrapped(second.eval_env).maze.horizon
+    assert [len(ep["observation"]) for ep in pool.episodes] == [horizon, horizon]  # 0-100 and 150-250; 100-150 dropped
+    stored = second.replay_buffer.storage[:300]
+    assert stored["next", "done"].squeeze(-1).nonzero().squeeze(-1).tolist() == [99, 149, 249]

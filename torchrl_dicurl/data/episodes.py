@@ -195,6 +195,10 @@ class EpisodeFeedbackTracker:
             env_ids=torch.tensor([row["env"] for row in rows]), batch_size=[len(rows)],
         )
 
+    def drop_open_episodes(self) -> None:
+        """Forgets the episodes still running (a resumed run's collector starts new ones)."""
+        self._open.clear()
+
     def state_dict(self) -> dict[str, Any]:
         return {"open": {env: dict(episode) for env, episode in self._open.items()}}
 

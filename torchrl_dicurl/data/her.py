@@ -87,6 +87,28 @@ class GoalReplayBuffer(HERReplayBuffer):
         self.success_distance = success_distance
         self.aim_reward = aim_reward
 
+    def end_newest_episode(self) -> bool:
+        """Marks the newest stored transition as the end of its episode (``truncated``, ``done``).
+
+        For a resumed run: its collector starts a new episode, and without the mark HER
+        would take the episode cut by the checkpoint and the next one for one episode.
+        Stored by one env (the newest transition is that env's last).
+
+        Returns:
+            whether a transition was marked (``False``: empty, or it already ended an episode).
+        """
+        if not self.write_count:
+            return False
+        newest = (self.write_count - 1) % len(self.storage) if len(self.storage) else 0
+        transition = self.storage.get(newest)
+        if bool(transition.get(("next", "done")).any()):
+            return False
+        for key in (("next", "truncated"), ("next", "done")):
+            if transition.get(key, None) is not None:
+                transition.set(key, torch.ones_like(transition.get(key)))
+        self.storage.set(newest, transition, set_cursor=False)
+        return True
+
     def _sample(self, batch_size: int) -> tuple[Any, dict]:
         data, info = super()._sample(batch_size)
         with data.unlock_():

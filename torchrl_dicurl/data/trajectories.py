@@ -159,6 +159,11 @@ class TrajectoryPool:
             raise KeyError(f"TrajectoryPool keeps {self.keys}, not {key!r}; pass it in extra_keys")
         return key
 
+    def drop_open_episodes(self) -> None:
+        """Forgets the episodes still running (a resumed run's collector starts new ones)."""
+        self._open.clear()
+        self._open_start.clear()
+
     def state_dict(self) -> dict[str, Any]:
         return {
             "episodes": list(self.episodes),

@@ -19,7 +19,14 @@ from torchrl_dicurl.trainers.config import (
     TrainConfig,
     compose_config,
 )
-from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, DetachedOptimizationStepper, EvaluationHook, NormalizerHook
+from torchrl_dicurl.trainers.hooks import (
+    AIMHook,
+    CurriculumHook,
+    DetachedOptimizationStepper,
+    EnvRandomState,
+    EvaluationHook,
+    NormalizerHook,
+)
 from torchrl_dicurl.trainers.runner import steps_to_success, summarize, train, train_run
 
 __all__ = [
@@ -30,6 +37,7 @@ __all__ = [
     "CurriculumHook",
     "DetachedOptimizationStepper",
     "EnvConfig",
+    "EnvRandomState",
     "EvaluationHook",
     "METHODS",
     "METHOD_TEACHERS",

@@ -46,7 +46,7 @@ from torchrl_dicurl.trainers.builders import (
     make_trainer,
 )
 from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, TrainConfig
-from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EvaluationHook, NormalizerHook
+from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EnvRandomState, EvaluationHook, NormalizerHook
 from torchrl_dicurl.trainers.run_dir import claim_output_dir
 from torchrl_dicurl.trainers.run_logger import GOALS_TABLE, METRICS_TABLE
 from torchrl_dicurl.transforms import AIMRewardTransform, CurriculumGoalTransform, ResidualGoalTransform
@@ -406,6 +406,7 @@ def build_run(cfg: TrainConfig) -> Run:
         ),
     )
     register_algorithm2(trainer, hooks)
+    EnvRandomState({"train": task.gym, "eval": gym_unwrapped(task.eval_env)}).register(trainer)
     return Run(cfg, trainer, train_env, task.eval_env, curriculum, teacher, agent.loss, replay_buffer,
                hooks.evaluation, output_dir / "checkpoints", diffusion, aim_loss, agent.normalizers)
 

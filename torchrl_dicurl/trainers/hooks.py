@@ -195,6 +195,10 @@ class CurriculumHook(TrainerHookBase):
         self.teacher.load_state_dict(state_dict["teacher"])
         self.pool.load_state_dict(state_dict["pool"])
         self.feedback.load_state_dict(state_dict["feedback"])
+        # the collector of a resumed run starts new episodes: the ones the checkpoint cut are
+        # dropped, never joined to the next
+        self.pool.drop_open_episodes()
+        self.feedback.drop_open_episodes()
         if self._period is not None:
             self._period.last = int(state_dict["last"])
         self.updates = int(state_dict["updates"])
@@ -206,6 +210,41 @@ class CurriculumHook(TrainerHookBase):
         trainer.register_op("batch_process", self.extend)
         trainer.register_op("post_steps", self)
         trainer.register_op("post_steps_log", self.log)
+        trainer.register_module(name, self)
+
+
+class EnvRandomState(TrainerHookBase):
+    """Checkpoints the random generators of gymnasium envs (start states, goal samples).
+
+    TorchRL's checkpoint restores torch's, numpy's and Python's global generators; the
+    envs' own (``env.unwrapped.np_random``) would start afresh from their seeds on a resume,
+    so the evaluation episodes after it would not be those of the run it continues.
+
+    Args:
+        envs: ``{name: gymnasium env}`` (the unwrapped envs behind the TorchRL envs).
+
+    Examples:
+        >>> from torchrl_dicurl.envs import gym_unwrapped, make_env
+        >>> maze = gym_unwrapped(make_env("PointUMaze", seed=0))
+        >>> rng = EnvRandomState({"train": maze})
+        >>> saved = rng.state_dict()
+        >>> first = maze.np_random.uniform()
+        >>> rng.load_state_dict(saved)
+        >>> maze.np_random.uniform() == first
+        True
+    """
+
+    def __init__(self, envs: dict[str, Any]) -> None:
+        self.envs = envs
+
+    def state_dict(self) -> dict[str, Any]:
+        return {name: env.np_random.bit_generator.state for name, env in self.envs.items()}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        for name, env in self.envs.items():
+            env.np_random.bit_generator.state = state_dict[name]
+
+    def register(self, trainer: Trainer, name: str = "env_rng") -> None:
         trainer.register_module(name, self)
 
 
@@ -345,6 +384,7 @@ class AIMHook(TrainerHookBase):
         self._period.last = int(state_dict["last"])
         if self.fills_buffer:
             self.replay_buffer.load_state_dict(state_dict["replay_buffer"])
+            self.replay_buffer.end_newest_episode()  # a resumed collector starts a new episode
 
     def register(self, trainer: Trainer, name: str = "aim") -> None:
         self._trainer = trainer
