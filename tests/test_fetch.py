@@ -378,10 +378,11 @@ def test_dicurl_selection_cost_on_fetch(fetch_config, selection_cost, start_weig
         fetch_config("method=dicurl", "curriculum.selection_cost=wasserstein")
 
 
-def test_goal_area_setting_reaches_both_envs(fetch_config):
+def test_goal_area_setting_reaches_both_envs(fetch_config, tmp_path):
     run = build_run(fetch_config("env.goal_area=standard"))
     assert gym_unwrapped(run.train_env).goal_area == gym_unwrapped(run.eval_env).goal_area == "standard"
-    assert gym_unwrapped(build_run(fetch_config()).eval_env).goal_area == "hard"  # the paper's default
+    hard = build_run(fetch_config(f"output_dir={tmp_path / 'hard'}"))  # another task: another run dir
+    assert gym_unwrapped(hard.eval_env).goal_area == "hard"  # the paper's default
     with pytest.raises(ValueError, match="goal_area"):
         fetch_config("env.goal_area=easy")
     with pytest.raises(ValueError, match="not env.kwargs.goal_area"):

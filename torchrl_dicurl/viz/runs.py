@@ -146,7 +146,7 @@ def config_value(summary: dict[str, Any], path: str, default: Any = None) -> Any
         (0.0, 700)
     """
     config = summary.get("config", {})
-    if not isinstance(config.get("env"), dict):  # flat
+    if not any(isinstance(config.get(node), dict) for node in ("env", "agent", "curriculum")):  # flat
         flat = {nested: name for name, nested in nested_names().items()}.get(path)
         return config.get(flat, default) if flat is not None else default
     node: Any = config
