@@ -101,3 +101,21 @@ def test_a_resumed_run_ends_the_cut_episode_and_restores_the_envs_generators(tin
     assert [len(ep["observation"]) for ep in pool.episodes] == [horizon, horizon]  # 0-100 and 150-250; 100-150 dropped
     stored = second.replay_buffer.storage[:300]
     assert stored["next", "done"].squeeze(-1).nonzero().squeeze(-1).tolist() == [99, 149, 249]
+
+
+def test_a_full_disk_is_reported_as_such_and_the_last_good_checkpoint_stays(tmp_path, monkeypatch):
+    import errno
+
+    from torchrl.checkpoint import Checkpoint, CheckpointRotation
+
+    rotation = VerifiedCheckpointRotation(tmp_path)
+    good = rotation.save(Checkpoint(value={"step": 1}), step=1)
+
+    def disk_full(self, checkpoint, *, step, **kwargs):
+        (self.directory / f".checkpoint-{step}.stage-x").mkdir()  # what a cut save leaves
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(CheckpointRotation, "save", disk_full)
+    with pytest.raises(RunDirError, match=f"disk .* is full.*the last good one is {good}"):
+        rotation.save(Checkpoint(value={"step": 2}), step=2)
+    assert rotation.latest_verified() == good and not list(tmp_path.glob(".*.stage-*"))

@@ -32,7 +32,7 @@ from torchrl_dicurl.curriculum import (
     HGGGoalProposer,
     PassThroughGoalProposer,
 )
-from torchrl_dicurl.data import TrajectoryPool, make_her_replay_buffer, stored_reward
+from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool, make_her_replay_buffer, stored_reward
 from torchrl_dicurl.envs import gym_unwrapped, make_env
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
@@ -418,4 +418,5 @@ def _curriculum_hook(cfg: TrainConfig, task: Task, teacher: GoalProposer, replay
     pool = TrajectoryPool(c.pool_trajectories, extra_keys=("achieved_goal",), min_displacement=c.pool_min_displacement,
                           repeat_to_capacity=c.pool_repeat_to_capacity)
     return CurriculumHook(teacher, replay_buffer, pool, task.desired_goals, initial_goal_sampler=task.initial_goal_sampler,
-                          agent_loss=agent_loss, goals_table=GOALS_TABLE)
+                          agent_loss=agent_loss, feedback=EpisodeFeedbackTracker(gamma=cfg.agent.gamma),
+                          goals_table=GOALS_TABLE)
