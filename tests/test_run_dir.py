@@ -119,3 +119,17 @@ def test_a_full_disk_is_reported_as_such_and_the_last_good_checkpoint_stays(tmp_
     with pytest.raises(RunDirError, match=f"disk .* is full.*the last good one is {good}"):
         rotation.save(Checkpoint(value={"step": 2}), step=2)
     assert rotation.latest_verified() == good and not list(tmp_path.glob(".*.stage-*"))
+
+
+def test_checkpoints_land_on_the_checkpoint_period(tiny_config):
+    from torchrl_dicurl.trainers.run_dir import VerifiedCheckpointRotation
+
+    cfg = tiny_config("total_steps=300", "checkpoint_every_steps=100", "curriculum.iterations=0")  # 50-step batches
+    saved = []
+    run = build_run(cfg)
+    rotation = run.trainer.checkpoint_rotation
+    original = rotation.save
+    rotation.save = lambda checkpoint, *, step, **kwargs: saved.append(step) or original(checkpoint, step=step, **kwargs)
+    run.trainer.train()
+    assert saved[:3] == [100, 200, 300]
+    assert isinstance(rotation, VerifiedCheckpointRotation)

@@ -389,7 +389,9 @@ def make_trainer(
         logger=make_logger(cfg.logger, str(output_dir), exp_name="logs"),
         progress_bar=cfg.progress_bar,
         log_interval=0,
-        save_trainer_interval=cfg.checkpoint_every_steps,
+        # the Trainer saves once more than this many frames have passed: one less saves on
+        # the period itself (at 1,000, not 1,050, with 50-step batches)
+        save_trainer_interval=cfg.checkpoint_every_steps - 1,
         checkpoint=checkpoint,
         checkpoint_rotation=rotation,
     )
