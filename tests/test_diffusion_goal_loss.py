@@ -173,6 +173,31 @@ def test_q_reduction_min_and_mean():
     assert (q_min <= q_mean + 1e-6).all() and (q_min < q_mean - 1e-6).any()
 
 
+class ActionQ(nn.Module):
+    """Q(s, g, a) = -scale ||a - 0.3||^2: which action (and which critic) Eq. 11 reads shows."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.scale = nn.Parameter(torch.ones(()))
+
+    def forward(self, observation, goal, action):
+        return -self.scale * (action - 0.3).pow(2).sum(-1, keepdim=True)
+
+
+def test_q_term_is_the_smaller_critic_at_the_actors_deterministic_action():
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    sac = make_sac(ActionQ())
+    sac.qvalue_network_params["module", "scale"].data.copy_(torch.tensor([1.0, 3.0]))  # two different critics
+    batch, goal = make_batch(), torch.randn(BATCH, GOAL_DIM)
+    q = make_loss(sac=sac).q_value(batch, batch["observation"], goal)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        action = sac.actor_network(TensorDict({"observation": batch["observation"], "desired_goal": goal},
+                                              [BATCH]))["action"]
+    per_critic = torch.stack([-scale * (action - 0.3).pow(2).sum(-1, keepdim=True) for scale in (1.0, 3.0)])
+    torch.testing.assert_close(q, per_critic.min(0).values)  # not the stored action, a sample, nor the mean
+
+
 def test_set_keys():
     loss_fn = make_loss(sac=make_sac(obs_key="state"))
     loss_fn.set_keys(observation="state", achieved_goal="ag", task_goal="g_d")

@@ -318,3 +318,29 @@ def test_curriculum_aim_goal_chooses_the_goal_of_the_aim_term(tiny_config, choic
 def test_unknown_curriculum_choice_raises(tiny_config, name):
     with pytest.raises(ValueError, match=name):
         tiny_config(f"{name}=final")
+
+
+@pytest.mark.parametrize("method", ["dicurl", "dicurl_st", "sac", "sac_random_start"])
+def test_every_maze_method_trains_with_her_the_aim_reward_and_residual_goals(tiny_config, method):
+    """What the committed maze results ran with: any of these silently off would change them."""
+    run = build_run(tiny_config(f"method={method}"))
+    assert run.replay_buffer.her_ratio == 0.8 and run.replay_buffer.strategy.value == "future"
+    assert run.replay_buffer.aim_reward is not None and run.replay_buffer.aim_reward.aim_loss is run.aim_loss
+    assert run.replay_buffer.success_distance == 0.5  # relabelled transitions end where they reach their goal
+    assert "aim" in run.trainer._modules  # the potential trains (Eq. 4)
+    assert any(isinstance(t, ResidualGoalTransform) for t in run.train_env.transform)
+    assert not run.curriculum.terminate_on_success
+
+
+def test_the_agent_trains_on_her_relabelled_batches(tiny_config):
+    """SAC's batches come from HER: most of their goals are goals the episode reached later."""
+    run = build_run(tiny_config("total_steps=200"))
+    seen = []
+    run.trainer.register_op("process_optim_batch", lambda batch: seen.append(batch.clone()) or batch)
+    run.trainer.train()
+    assert seen and len(seen[-1]) == run.cfg.agent.batch_size
+    stored = run.replay_buffer.storage[: len(run.replay_buffer)]
+    reached = stored["next", "achieved_goal"]
+    batch = seen[-1]
+    is_reached = (batch["desired_goal"][:, None] == reached[None]).all(-1).any(-1).float().mean()
+    assert is_reached > 0.5  # her_ratio 0.8; the stored goals (pool goals plus noise) are never reached exactly
