@@ -132,6 +132,20 @@ def test_last_step_adds_no_noise():
     torch.testing.assert_close(diff, diffusion.betas[1].sqrt() * (noise_a - noise_b))
 
 
+@pytest.mark.parametrize("variance", ["beta", "posterior"])
+def test_reverse_step_noise_has_the_chosen_variance(variance):
+    diffusion = make_diffusion(reverse_variance=variance)
+    g_k, state = torch.randn(8, GOAL_DIM), torch.randn(8, STATE_DIM)
+    noise_a, noise_b = torch.randn(8, GOAL_DIM), torch.randn(8, GOAL_DIM)
+    k = torch.full((8,), 5, dtype=torch.long)
+    diff = diffusion.p_sample(g_k, state, k, noise_a) - diffusion.p_sample(g_k, state, k, noise_b)
+    expected = diffusion.betas[4] if variance == "beta" else diffusion.posterior_variance[4]
+    torch.testing.assert_close(diff, expected.float().sqrt() * (noise_a - noise_b))
+    assert diffusion.posterior_variance[4] < diffusion.betas[4]  # the two choices differ
+    with pytest.raises(ValueError, match="reverse_variance"):
+        make_diffusion(reverse_variance="ddim")
+
+
 def test_sample_shapes_and_chain_order():
     diffusion = make_diffusion()
     state = torch.randn(3, 5, STATE_DIM)

@@ -196,6 +196,8 @@ def test_q_term_is_the_smaller_critic_at_the_actors_deterministic_action():
                                               [BATCH]))["action"]
     per_critic = torch.stack([-scale * (action - 0.3).pow(2).sum(-1, keepdim=True) for scale in (1.0, 3.0)])
     torch.testing.assert_close(q, per_critic.min(0).values)  # not the stored action, a sample, nor the mean
+    first = make_loss(sac=sac, q_reduction="first").q_value(batch, batch["observation"], goal)
+    torch.testing.assert_close(first, per_critic[0])  # the authors' Q1
 
 
 def test_set_keys():

@@ -344,3 +344,10 @@ def test_the_agent_trains_on_her_relabelled_batches(tiny_config):
     batch = seen[-1]
     is_reached = (batch["desired_goal"][:, None] == reached[None]).all(-1).any(-1).float().mean()
     assert is_reached > 0.5  # her_ratio 0.8; the stored goals (pool goals plus noise) are never reached exactly
+
+
+@pytest.mark.parametrize("q_action, q_critic, mode", [("deterministic", "min", "deterministic"),
+                                                      ("sampled", "first", "random")])
+def test_the_q_term_switches_reach_eq11(tiny_config, q_action, q_critic, mode):
+    loss = build_run(tiny_config(f"curriculum.q_action={q_action}", f"curriculum.q_critic={q_critic}")).proposer
+    assert (loss.training_step.loss.action_mode, loss.training_step.loss.q_reduction) == (mode, q_critic)

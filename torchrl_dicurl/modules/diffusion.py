@@ -217,6 +217,10 @@ class GoalDenoiser(nn.Module):
         return self.net(torch.cat([noisy_goal, t_emb, state.expand(*batch_shape, -1)], -1))
 
 
+REVERSE_VARIANCES = ("beta", "posterior")
+"""``GoalDiffusion(reverse_variance=)``: ``sigma_k^2`` of Eq. 9's reverse step."""
+
+
 class GoalDiffusion(nn.Module):
     """Conditional DDPM over curriculum goals, ``p_theta(g_{0:N} | s)`` (Eq. 7).
 
@@ -236,6 +240,10 @@ class GoalDiffusion(nn.Module):
             Give both bounds or neither. Defaults to ``None``.
         clip_denoised (bool, optional): clamp the predicted ``g_0`` to the bounds at each
             reverse step (as the authors do); no effect without bounds. Defaults to ``True``.
+        reverse_variance (str, optional): the variance of a reverse step (Eq. 9),
+            ``"beta"`` (``sigma_k^2 = beta_k``, as the paper writes it) or ``"posterior"``
+            (the posterior variance ``beta~_k`` of ``q(g_{k-1} | g_k, g_0)``, the authors'
+            sampler). Defaults to ``"beta"``.
 
     Attributes:
         goal_dim (int), state_dim (int), n_steps (int).
@@ -262,8 +270,11 @@ class GoalDiffusion(nn.Module):
         goal_low: float | Sequence[float] | Tensor | None = None,
         goal_high: float | Sequence[float] | Tensor | None = None,
         clip_denoised: bool = True,
+        reverse_variance: str = "beta",
     ) -> None:
         super().__init__()
+        if reverse_variance not in REVERSE_VARIANCES:
+            raise ValueError(f"reverse_variance must be one of {REVERSE_VARIANCES}, got {reverse_variance!r}.")
         if schedule not in _SCHEDULES:
             raise ValueError(f"schedule must be one of {sorted(_SCHEDULES)}, got {schedule!r}.")
         self.denoiser = denoiser
@@ -272,6 +283,7 @@ class GoalDiffusion(nn.Module):
         self.n_steps = int(n_steps)
         self.schedule = schedule
         self.clip_denoised = clip_denoised
+        self.reverse_variance = reverse_variance
         self._register_schedule(_SCHEDULES[schedule](self.n_steps))
         low, high = goal_bounds(goal_low, goal_high, self.goal_dim)
         self.register_buffer("goal_low", low)
@@ -397,9 +409,11 @@ class GoalDiffusion(nn.Module):
     def p_sample(
         self, g_k: Tensor, state: Tensor, k: Tensor, noise: Tensor | None = None
     ) -> Tensor:
-        """One reverse step ``g_{k-1} = mu_theta(g_k, s, k) + sqrt(beta_k) eps`` (Eq. 9).
+        """One reverse step ``g_{k-1} = mu_theta(g_k, s, k) + sigma_k eps`` (Eq. 9).
 
-        As in the paper, no noise is added at ``k = 1``, so the last step is deterministic.
+        ``sigma_k^2`` is ``beta_k`` (the paper) or the posterior variance (the authors'
+        sampler), as ``reverse_variance`` says. As in the paper, no noise is added at
+        ``k = 1``, so the last step is deterministic.
 
         Args:
             g_k (Tensor): noisy goals, shape ``(*B, goal_dim)``.
@@ -411,7 +425,8 @@ class GoalDiffusion(nn.Module):
         mean = self._p_mean(g_k, state, k)
         if noise is None:
             noise = torch.randn_like(g_k)
-        sigma = self._at(self.betas, k).sqrt() * (k > 1).unsqueeze(-1)
+        variance = self.betas if self.reverse_variance == "beta" else self.posterior_variance
+        sigma = self._at(variance, k).sqrt() * (k > 1).unsqueeze(-1)
         return mean + sigma * noise
 
     def sample(

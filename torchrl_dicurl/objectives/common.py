@@ -86,6 +86,14 @@ def scalars(losses: TensorDictBase, prefix: str) -> dict[str, float]:
     return {f"{prefix}/{key}": float(value) for key, value in losses.items() if value.numel() == 1}
 
 
+Q_REDUCTIONS = {
+    "min": lambda values: values.min(0).values,
+    "mean": lambda values: values.mean(0),
+    "first": lambda values: values[0],
+}
+"""How :func:`agent_q_value` reduces the critics' ``(n_critics, *B, 1)`` values."""
+
+
 def agent_q_value(
     agent_loss: LossModule,
     state: Tensor,
@@ -95,7 +103,7 @@ def agent_q_value(
     observation_key: NestedKey = "observation",
     goal_key: NestedKey = "desired_goal",
     random_action: bool = False,
-    reduction: Literal["min", "mean"] = "min",
+    reduction: Literal["min", "mean", "first"] = "min",
 ) -> Tensor:
     """``Q(s, g, pi(s, g))`` of a goal-conditioned agent with its parameters detached.
 
@@ -111,7 +119,8 @@ def agent_q_value(
         context: further inputs the networks read are taken from it.
         observation_key, goal_key: where the networks read state and goal.
         random_action: sample the action instead of the deterministic one.
-        reduction: ``"min"`` or ``"mean"`` over the critics.
+        reduction: ``"min"`` or ``"mean"`` over the critics, or ``"first"``: the first
+            critic alone (the authors' Eq. 11 reads Q1).
 
     Returns:
         ``(*B, 1)`` values.
@@ -142,8 +151,7 @@ def agent_q_value(
         with params.to_module(critic):
             td_q = critic(td.select(*critic.in_keys))
         values.append(td_q.get(agent_loss.tensor_keys.state_action_value))
-    values = torch.stack(values)
-    return values.min(0).values if reduction == "min" else values.mean(0)
+    return Q_REDUCTIONS[reduction](torch.stack(values))
 
 
 def _critics(agent_loss: LossModule) -> tuple[TensorDictModuleBase, list[TensorDictBase]]:

@@ -13,7 +13,7 @@ from torchrl.objectives.common import LossModule
 
 from torchrl_dicurl.modules.diffusion import GoalDiffusion
 from torchrl_dicurl.objectives.aim import AIMLoss
-from torchrl_dicurl.objectives.common import agent_q_value, check_batch, get_required
+from torchrl_dicurl.objectives.common import Q_REDUCTIONS, agent_q_value, check_batch, get_required
 
 if TYPE_CHECKING:
     from torchrl.objectives import DDPGLoss, SACLoss
@@ -71,7 +71,8 @@ class DiffusionGoalLoss(LossModule):
         xi_q (float, optional): weight of the Q term. Defaults to 10 (mazes).
         xi_r (float, optional): weight of the AIM-reward term. Defaults to 1.
         action_mode (str, optional): ``"deterministic"`` or ``"random"`` (see above).
-        q_reduction (str, optional): ``"min"`` or ``"mean"`` over the critics.
+        q_reduction (str, optional): ``"min"`` or ``"mean"`` over the critics, or ``"first"``
+            (the first critic alone, as the authors' code reads Q1).
 
     Examples:
         >>> import torch
@@ -142,7 +143,7 @@ class DiffusionGoalLoss(LossModule):
         xi_q: float = 10.0,
         xi_r: float = 1.0,
         action_mode: Literal["deterministic", "random"] = "deterministic",
-        q_reduction: Literal["min", "mean"] = "min",
+        q_reduction: Literal["min", "mean", "first"] = "min",
     ) -> None:
         super().__init__()
         _check_weights(xi_d=xi_d, xi_q=xi_q, xi_r=xi_r)
@@ -150,8 +151,8 @@ class DiffusionGoalLoss(LossModule):
             raise ValueError(
                 f"action_mode must be 'deterministic' or 'random', got {action_mode!r}."
             )
-        if q_reduction not in ("min", "mean"):
-            raise ValueError(f"q_reduction must be 'min' or 'mean', got {q_reduction!r}.")
+        if q_reduction not in Q_REDUCTIONS:
+            raise ValueError(f"q_reduction must be one of {tuple(Q_REDUCTIONS)}, got {q_reduction!r}.")
         self.diffusion = diffusion
         # referenced, not owned: keep them out of parameters() / state_dict()
         self.__dict__["sac_loss"] = sac_loss

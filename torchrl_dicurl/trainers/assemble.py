@@ -229,6 +229,7 @@ def make_diffusion(cfg: TrainConfig, task: Task) -> GoalDiffusion:
     return GoalDiffusion(
         GoalDenoiser(task.goal_dim, task.obs_dim, hidden_dim=c.denoiser_hidden_dim),
         n_steps=c.diffusion_steps, goal_low=task.gym.goal_low, goal_high=task.gym.goal_high,
+        reverse_variance=c.reverse_variance,
     )
 
 
@@ -351,7 +352,9 @@ def attach_diffusion_training(cfg: TrainConfig, teacher: GoalProposer, diffusion
                               agent_loss: LossModule, aim_loss: AIMLoss) -> None:
     """Gives DiCuRL's teacher its Eq. 11 steps (the loss reads the agent's critic and the AIM)."""
     c = cfg.curriculum
-    loss = DiffusionGoalLoss(diffusion, agent_loss, aim_loss, xi_d=c.xi_d, xi_q=c.xi_q, xi_r=c.xi_r)
+    loss = DiffusionGoalLoss(diffusion, agent_loss, aim_loss, xi_d=c.xi_d, xi_q=c.xi_q, xi_r=c.xi_r,
+                             action_mode="random" if c.q_action == "sampled" else "deterministic",
+                             q_reduction=c.q_critic)
     loss.set_keys(task_goal=CURRICULUM_AIM_GOALS[c.aim_goal])
     teacher.training_step = DiffusionTraining(loss, torch.optim.Adam(diffusion.parameters(), lr=c.diffusion_lr),
                                               iterations=c.iterations, batch_size=c.batch_size)

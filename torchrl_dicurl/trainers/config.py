@@ -21,6 +21,8 @@ from torchrl.data.replay_buffers.her import HindsightStrategy
 
 from torchrl_dicurl.curriculum.selection import PICKS
 from torchrl_dicurl.envs.registration import FETCH_GOAL_AREAS
+from torchrl_dicurl.modules.diffusion import REVERSE_VARIANCES
+from torchrl_dicurl.objectives.common import Q_REDUCTIONS
 
 METHODS = ("dicurl", "dicurl_st", "hgg", "sac", "sac_random_start", "ddpg_her")
 """Training variants, each a teacher (see :data:`~torchrl_dicurl.trainers.assemble.METHOD_TEACHERS`):
@@ -136,8 +138,14 @@ class CurriculumConfig:
             or ``"nearest"``.
         start_weight: weight of the tasks' initial-state term in DiCuRL's selection (Fetch: 3).
         aim_goal: the goal of the AIM term in Eq. 11, ``"pursued"`` (authors) or ``"task"``.
+        q_action: the action Eq. 11's Q term reads, ``"deterministic"`` (the actor's mean
+            action, ours) or ``"sampled"`` (a policy sample, the authors' code).
+        q_critic: the critics' reduction in Eq. 11's Q term, ``"min"`` (ours), ``"mean"`` or
+            ``"first"`` (Q1 alone, the authors' code).
         xi_d, xi_q, xi_r: Eq. 11's weights (mazes 1 / 10 / 1; Fetch 5 / 1 / 1).
         diffusion_steps, denoiser_hidden_dim, diffusion_lr: the goal diffusion model.
+        reverse_variance: Eq. 9's ``sigma_k^2``, ``"beta"`` (the paper) or ``"posterior"``
+            (the authors' sampler).
         hgg_c, hgg_L: HGG's initial-state weight and Lipschitz constant.
         aim_every_steps, aim_iterations, aim_batch_size, aim_lr: the AIM schedule (Alg. 2, l. 14).
         aim_lambda: the AIM smoothness weight (25; 50 on PointSpiralMaze).
@@ -163,12 +171,15 @@ class CurriculumConfig:
     selection_pick: str = "last"
     start_weight: float = 0.0
     aim_goal: str = "pursued"
+    q_action: str = "deterministic"
+    q_critic: str = "min"
     xi_d: float = 1.0
     xi_q: float = 10.0
     xi_r: float = 1.0
     diffusion_steps: int = 10
     denoiser_hidden_dim: int = 256
     diffusion_lr: float = 3e-4
+    reverse_variance: str = "beta"
     hgg_c: float = 3.0
     hgg_L: float = 5.0
     aim_every_steps: int = 1_000
@@ -280,6 +291,9 @@ def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
         "curriculum.selection_cost": (cfg.curriculum.selection_cost, ("spread", "distance")),
         "curriculum.selection_pick": (cfg.curriculum.selection_pick, PICKS),
         "curriculum.aim_goal": (cfg.curriculum.aim_goal, tuple(CURRICULUM_AIM_GOALS)),
+        "curriculum.q_action": (cfg.curriculum.q_action, ("deterministic", "sampled")),
+        "curriculum.q_critic": (cfg.curriculum.q_critic, tuple(Q_REDUCTIONS)),
+        "curriculum.reverse_variance": (cfg.curriculum.reverse_variance, REVERSE_VARIANCES),
         "curriculum.aim_reward_normalization": (cfg.curriculum.aim_reward_normalization, ("max", "mean")),
         "curriculum.aim_her_strategy": (cfg.curriculum.aim_her_strategy, tuple(s.value for s in HindsightStrategy)),
     }
