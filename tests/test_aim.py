@@ -219,3 +219,32 @@ def test_goal_scale_feeds_the_members_scaled_goals():
     assert "goal_normalizer.loc" in scaled.state_dict()
     with pytest.raises(ValueError, match="positive"):
         AIMPotential(GOAL_DIM, goal_scale=(loc, torch.tensor([1.0, 0.0])))
+
+
+def test_fit_members_penalises_each_member_and_the_transport_is_the_same():
+    torch.manual_seed(0)
+    potential = AIMPotential(2, ensemble_size=3)
+    batch = TensorDict({"achieved_goal": torch.randn(64, 2), "desired_goal": torch.randn(64, 2),
+                        "next": {"achieved_goal": torch.randn(64, 2)}}, [64])
+    out = {}
+    for fit in ("mean", "members"):
+        torch.manual_seed(1)  # the same goal jitter
+        out[fit] = AIMLoss(potential, fit=fit, smoothness_margin=0.0)(batch)
+    members = potential.forward_ensemble(batch["next", "achieved_goal"], batch["desired_goal"])
+    now = potential.forward_ensemble(batch["achieved_goal"], batch["desired_goal"])
+    torch.testing.assert_close(out["members"]["smoothness_penalty"], (members - now).pow(2).mean())
+    torch.testing.assert_close(out["mean"]["smoothness_penalty"], (members.mean(0) - now.mean(0)).pow(2).mean())
+    assert out["members"]["smoothness_penalty"] > out["mean"]["smoothness_penalty"]  # Jensen: the mean is smoother
+    torch.testing.assert_close(out["members"]["wasserstein_estimate"], out["mean"]["wasserstein_estimate"])
+    with pytest.raises(ValueError, match="fit must be one of"):
+        AIMLoss(potential, fit="median")
+
+
+def test_reward_scale_variance_divides_by_sigma_squared():
+    loss = AIMLoss(AIMPotential(2))
+    loss.reward_mean.fill_(0.5)
+    loss.reward_std.fill_(0.2)
+    ag, g = torch.randn(5, 2), torch.randn(5, 2)
+    f = loss.potential(ag, g).detach()
+    torch.testing.assert_close(loss.reward(ag, g), (f - 0.5) / 0.4)
+    torch.testing.assert_close(loss.reward(ag, g, scale="variance"), (f - 0.5) / 0.04)

@@ -351,3 +351,16 @@ def test_the_agent_trains_on_her_relabelled_batches(tiny_config):
 def test_the_q_term_switches_reach_eq11(tiny_config, q_action, q_critic, mode):
     loss = build_run(tiny_config(f"curriculum.q_action={q_action}", f"curriculum.q_critic={q_critic}")).proposer
     assert (loss.training_step.loss.action_mode, loss.training_step.loss.q_reduction) == (mode, q_critic)
+
+
+@pytest.mark.parametrize("preset, expected", [
+    ("paper", ("beta", "deterministic", "min", "task_goal", "2sigma", "mean", False)),
+    ("authors", ("posterior", "random", "first", "desired_goal", "variance", "members", True)),
+])
+def test_presets_reach_every_part_they_switch(tiny_config, preset, expected):
+    run = build_run(tiny_config(f"preset={preset}"))
+    loss = run.proposer.training_step.loss
+    residual = any(isinstance(t, ResidualGoalTransform) for t in run.train_env.transform)
+    got = (run.diffusion.reverse_variance, loss.action_mode, loss.q_reduction, loss.tensor_keys.task_goal,
+           loss.aim_scale, run.aim_loss.fit, residual)
+    assert got == expected

@@ -22,6 +22,12 @@ REWARD_NORMALIZATIONS = ("max", "mean")
 __all__ = ["AIMLoss"]
 
 
+AIM_SCALES = ("2sigma", "variance")
+"""``AIMLoss.reward(scale=)``: what divides ``f - mu``."""
+AIM_FITS = ("mean", "members")
+"""``AIMLoss(fit=)``: what Eq. 4 fits, the ensemble mean or each member."""
+
+
 class AIMLoss(LossModule):
     """Trains the AIM potential by estimating ``W_1(rho_pi, G)`` (Eq. 4, Durugkar et al., 2021).
 
@@ -68,6 +74,10 @@ class AIMLoss(LossModule):
             ``"max"``. Defaults to 0.1 (the authors' value).
         reward_eps (float, optional): lower bound on ``sigma`` in :meth:`reward`.
             Defaults to ``1e-6``.
+        fit (str, optional): what Eq. 4 fits, ``"mean"`` (the ensemble mean, the potential
+            the reward reads) or ``"members"`` (each member on its own, the penalty averaged
+            over them, as the authors' code). The transport term is the same either way (it
+            is linear); the smoothness penalty differs. Defaults to ``"mean"``.
 
     Examples:
         >>> from torchrl_dicurl.modules import AIMPotential
@@ -115,6 +125,7 @@ class AIMLoss(LossModule):
         reward_normalization: str = "max",
         reward_offset: float = 0.1,
         reward_eps: float = 1e-6,
+        fit: str = "mean",
     ) -> None:
         super().__init__()
         if reward_normalization not in REWARD_NORMALIZATIONS:
@@ -128,6 +139,9 @@ class AIMLoss(LossModule):
                 raise ValueError(f"AIMLoss: {name} must be >= 0, got {value}")
         if not reward_eps > 0:
             raise ValueError(f"AIMLoss: reward_eps must be positive, got {reward_eps}")
+        if fit not in AIM_FITS:
+            raise ValueError(f"AIMLoss: fit must be one of {AIM_FITS}, got {fit!r}")
+        self.fit = fit
         self.reward_normalization = reward_normalization
         self.reward_offset = reward_offset
         self.potential = potential
@@ -155,14 +169,17 @@ class AIMLoss(LossModule):
         achieved = self._get(tensordict, "achieved_goal")
         next_achieved = self._get(tensordict, "next_achieved_goal")
         goal = self._get(tensordict, "goal")
-        f_next = self.potential(next_achieved, goal)
-        f_now = self.potential(achieved, goal)
-        f_goal = self.potential(goal + self.goal_noise_std * torch.randn_like(goal), goal)
+        # (members, *B, 1): one member per row with fit="members", their mean otherwise
+        values = self.potential.forward_ensemble if self.fit == "members" else self._mean_potential
+        f_next = values(next_achieved, goal)
+        f_now = values(achieved, goal)
+        f_goal = values(goal + self.goal_noise_std * torch.randn_like(goal), goal)
 
         transport = f_next.mean() - f_goal.mean()
         penalty = (
             ((f_next - f_now).abs() - self.smoothness_margin).clamp_min(0.0).pow(2).mean()
         )
+        f_next, f_now, f_goal = (f.mean(0) for f in (f_next, f_now, f_goal))  # the potential
         if self.training:
             self._update_reward_stats(f_now, f_next, f_goal)
         return TensorDict(
@@ -175,6 +192,9 @@ class AIMLoss(LossModule):
             },
             batch_size=[],
         )
+
+    def _mean_potential(self, achieved_goal: Tensor, goal: Tensor) -> Tensor:
+        return self.potential(achieved_goal, goal).unsqueeze(0)
 
     @torch.no_grad()
     def _update_reward_stats(self, f_now: Tensor, f_next: Tensor, f_goal: Tensor) -> None:
@@ -189,8 +209,11 @@ class AIMLoss(LossModule):
             "AIM reward stats: mu=%.4f sigma=%.4f", self.reward_mean, self.reward_std
         )
 
-    def reward(self, achieved_goal: Tensor, goal: Tensor) -> Tensor:
+    def reward(self, achieved_goal: Tensor, goal: Tensor, scale: str = "2sigma") -> Tensor:
         """The normalised AIM reward ``r(ag, g) = (f(ag, g) - mu) / (2 sigma)``.
+
+        ``scale="variance"`` divides by ``sigma^2`` instead (how the authors' code scales the
+        AIM term of Eq. 11).
 
         Gradients flow into ``achieved_goal`` and ``goal`` (the diffusion model needs them
         for Eq. 11), never into the potential: its parameters enter detached.
@@ -198,13 +221,17 @@ class AIMLoss(LossModule):
         Args:
             achieved_goal (Tensor): shape ``(*B, goal_dim)``.
             goal (Tensor): shape ``(*B, goal_dim)`` (or broadcastable).
+            scale (str, optional): ``"2sigma"`` or ``"variance"``. Defaults to ``"2sigma"``.
 
         Returns:
             a tensor of shape ``(*B, 1)``.
         """
+        if scale not in AIM_SCALES:
+            raise ValueError(f"AIMLoss.reward: scale must be one of {AIM_SCALES}, got {scale!r}")
         params = {
             name: value.detach()
             for name, value in self.potential.named_parameters(remove_duplicate=False)
         }
         f = functional_call(self.potential, params, (achieved_goal, goal))
-        return (f - self.reward_mean) / (2.0 * self.reward_std.clamp_min(self.reward_eps))
+        sigma = self.reward_std.clamp_min(self.reward_eps)
+        return (f - self.reward_mean) / (2.0 * sigma if scale == "2sigma" else sigma.square())

@@ -12,7 +12,7 @@ from torch import Tensor
 from torchrl.objectives.common import LossModule
 
 from torchrl_dicurl.modules.diffusion import GoalDiffusion
-from torchrl_dicurl.objectives.aim import AIMLoss
+from torchrl_dicurl.objectives.aim import AIM_SCALES, AIMLoss
 from torchrl_dicurl.objectives.common import Q_REDUCTIONS, agent_q_value, check_batch, get_required
 
 if TYPE_CHECKING:
@@ -73,6 +73,8 @@ class DiffusionGoalLoss(LossModule):
         action_mode (str, optional): ``"deterministic"`` or ``"random"`` (see above).
         q_reduction (str, optional): ``"min"`` or ``"mean"`` over the critics, or ``"first"``
             (the first critic alone, as the authors' code reads Q1).
+        aim_scale (str, optional): how the AIM term's ``f - mu`` is scaled, ``"2sigma"`` (the
+            paper's reward) or ``"variance"`` (the authors' code). Defaults to ``"2sigma"``.
 
     Examples:
         >>> import torch
@@ -144,6 +146,7 @@ class DiffusionGoalLoss(LossModule):
         xi_r: float = 1.0,
         action_mode: Literal["deterministic", "random"] = "deterministic",
         q_reduction: Literal["min", "mean", "first"] = "min",
+        aim_scale: Literal["2sigma", "variance"] = "2sigma",
     ) -> None:
         super().__init__()
         _check_weights(xi_d=xi_d, xi_q=xi_q, xi_r=xi_r)
@@ -151,6 +154,9 @@ class DiffusionGoalLoss(LossModule):
             raise ValueError(
                 f"action_mode must be 'deterministic' or 'random', got {action_mode!r}."
             )
+        if aim_scale not in AIM_SCALES:
+            raise ValueError(f"aim_scale must be one of {AIM_SCALES}, got {aim_scale!r}.")
+        self.aim_scale = aim_scale
         if q_reduction not in Q_REDUCTIONS:
             raise ValueError(f"q_reduction must be one of {tuple(Q_REDUCTIONS)}, got {q_reduction!r}.")
         self.diffusion = diffusion
@@ -207,7 +213,7 @@ class DiffusionGoalLoss(LossModule):
             return None
         task_goal = self._get(tensordict, "task_goal")
         self._check_goal("task_goal", task_goal, state)
-        return self.aim_loss.reward(goal, task_goal)
+        return self.aim_loss.reward(goal, task_goal, scale=self.aim_scale)
 
     # ---------------------------------------------------------------- forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -319,7 +319,7 @@ def make_aim_loss(cfg: TrainConfig, task: Task) -> AIMLoss:
     goal_scale = _input_scales(task)["goal_scale"] if cfg.agent.scale_inputs else None
     return AIMLoss(AIMPotential(task.goal_dim, goal_scale=goal_scale), lambda_=c.aim_lambda,
                    goal_noise_std=c.aim_goal_noise, smoothness_margin=c.aim_smoothness_margin,
-                   reward_normalization=c.aim_reward_normalization)
+                   reward_normalization=c.aim_reward_normalization, fit=c.aim_fit)
 
 
 def make_replay_buffer(cfg: TrainConfig, task: Task, aim_loss: AIMLoss | None) -> ReplayBuffer:
@@ -354,7 +354,7 @@ def attach_diffusion_training(cfg: TrainConfig, teacher: GoalProposer, diffusion
     c = cfg.curriculum
     loss = DiffusionGoalLoss(diffusion, agent_loss, aim_loss, xi_d=c.xi_d, xi_q=c.xi_q, xi_r=c.xi_r,
                              action_mode="random" if c.q_action == "sampled" else "deterministic",
-                             q_reduction=c.q_critic)
+                             q_reduction=c.q_critic, aim_scale=c.aim_term_scale)
     loss.set_keys(task_goal=CURRICULUM_AIM_GOALS[c.aim_goal])
     teacher.training_step = DiffusionTraining(loss, torch.optim.Adam(diffusion.parameters(), lr=c.diffusion_lr),
                                               iterations=c.iterations, batch_size=c.batch_size)

@@ -22,6 +22,7 @@ from torchrl.data.replay_buffers.her import HindsightStrategy
 from torchrl_dicurl.curriculum.selection import PICKS
 from torchrl_dicurl.envs.registration import FETCH_GOAL_AREAS
 from torchrl_dicurl.modules.diffusion import REVERSE_VARIANCES
+from torchrl_dicurl.objectives.aim import AIM_FITS, AIM_SCALES
 from torchrl_dicurl.objectives.common import Q_REDUCTIONS
 
 METHODS = ("dicurl", "dicurl_st", "hgg", "sac", "sac_random_start", "ddpg_her")
@@ -142,6 +143,10 @@ class CurriculumConfig:
             action, ours) or ``"sampled"`` (a policy sample, the authors' code).
         q_critic: the critics' reduction in Eq. 11's Q term, ``"min"`` (ours), ``"mean"`` or
             ``"first"`` (Q1 alone, the authors' code).
+        aim_term_scale: the AIM term of Eq. 11 divided by ``2 sigma`` (``"2sigma"``, the
+            paper's reward) or by ``sigma^2`` (``"variance"``, the authors' code).
+        aim_fit: what Eq. 4 fits, the ensemble ``"mean"`` (ours) or its ``"members"``
+            (the authors' code).
         xi_d, xi_q, xi_r: Eq. 11's weights (mazes 1 / 10 / 1; Fetch 5 / 1 / 1).
         diffusion_steps, denoiser_hidden_dim, diffusion_lr: the goal diffusion model.
         reverse_variance: Eq. 9's ``sigma_k^2``, ``"beta"`` (the paper) or ``"posterior"``
@@ -173,6 +178,8 @@ class CurriculumConfig:
     aim_goal: str = "pursued"
     q_action: str = "deterministic"
     q_critic: str = "min"
+    aim_term_scale: str = "2sigma"
+    aim_fit: str = "mean"
     xi_d: float = 1.0
     xi_q: float = 10.0
     xi_r: float = 1.0
@@ -294,6 +301,8 @@ def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
         "curriculum.q_action": (cfg.curriculum.q_action, ("deterministic", "sampled")),
         "curriculum.q_critic": (cfg.curriculum.q_critic, tuple(Q_REDUCTIONS)),
         "curriculum.reverse_variance": (cfg.curriculum.reverse_variance, REVERSE_VARIANCES),
+        "curriculum.aim_term_scale": (cfg.curriculum.aim_term_scale, AIM_SCALES),
+        "curriculum.aim_fit": (cfg.curriculum.aim_fit, AIM_FITS),
         "curriculum.aim_reward_normalization": (cfg.curriculum.aim_reward_normalization, ("max", "mean")),
         "curriculum.aim_her_strategy": (cfg.curriculum.aim_her_strategy, tuple(s.value for s in HindsightStrategy)),
     }

@@ -1,0 +1,13 @@
+# @package _global_
+# preset=authors: follow the authors' code where it differs from the paper's text
+# (docs/fidelity.md), with their sizes (TrainConfig's defaults: 3 x 512 SAC, batch 512,
+# 300 Eq. 11 steps at batch 700 every 25 episodes).
+curriculum:
+  reverse_variance: posterior   # their sampler's posterior variance
+  q_action: sampled             # a policy sample, no gradient through the actor
+  q_critic: first               # Q1
+  aim_goal: pursued             # the goal the stored transition pursued
+  aim_term_scale: variance      # (f - mu) / sigma^2 in Eq. 11
+  aim_fit: members              # Eq. 4 on each ensemble member
+  residual_goals: true          # from OUTPACE
+  selection_pick: last
