@@ -35,6 +35,8 @@ def test_smoke_run_writes_outputs_with_finite_losses(tiny_config, env):
     assert [int(r["env_steps"]) for r in rows] == [100, 200, 300]
     assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows)
     on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["config"]["output_dir"] == "."  # no path of this machine in what a run keeps
+    assert json.loads((out / "run.json").read_text())["config"]["output_dir"] == "."
     assert on_disk["env"] == on_disk["config"]["env"]["name"] == env and on_disk["final_success_rate"] == float(rows[-1]["success_rate"])
     for name in ("loss_qvalue", "loss_actor", "aim/loss_aim", "curriculum/loss_diffusion"):
         values = _scalar_log(cfg.output_dir, name)

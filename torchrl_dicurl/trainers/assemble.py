@@ -45,7 +45,7 @@ from torchrl_dicurl.trainers.builders import (
     make_sac_networks,
     make_trainer,
 )
-from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, TrainConfig
+from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, TrainConfig, portable_config
 from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EnvRandomState, EvaluationHook, NormalizerHook
 from torchrl_dicurl.trainers.run_dir import claim_output_dir
 from torchrl_dicurl.trainers.run_logger import GOALS_TABLE, METRICS_TABLE
@@ -123,7 +123,7 @@ def prepare_run(cfg: TrainConfig) -> Path:
     """Claims the output dir for this run (refusing another run's, see
     :func:`~torchrl_dicurl.trainers.run_dir.claim_output_dir`), sets torch's threads and seeds
     torch and numpy from ``cfg``."""
-    output_dir = claim_output_dir(cfg.output_dir, cfg.to_dict(), resume=cfg.resume)
+    output_dir = claim_output_dir(cfg.output_dir, portable_config(cfg), resume=cfg.resume)
     if cfg.num_threads is not None:
         torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(cfg.seed)

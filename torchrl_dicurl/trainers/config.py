@@ -269,6 +269,18 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
 
+def portable_config(cfg: TrainConfig) -> dict[str, Any]:
+    """The config as stored with a run: ``output_dir`` relative to the run's own folder (``"."``),
+    so a summary or ``run.json`` says nothing about the machine that wrote it and stays true
+    when the run folder is moved or committed.
+
+    Examples:
+        >>> portable_config(TrainConfig(output_dir="/tmp/runs/u0"))["output_dir"]
+        '.'
+    """
+    return {**cfg.to_dict(), "output_dir": "."}
+
+
 def _positive(cfg: TrainConfig) -> dict[str, float]:
     a, c = cfg.agent, cfg.curriculum
     return {

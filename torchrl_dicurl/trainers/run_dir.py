@@ -67,7 +67,7 @@ def claim_output_dir(output_dir: str | Path, config: dict[str, Any], *, resume: 
 
     Args:
         output_dir: the run's output directory (created if missing).
-        config: the run's resolved config as plain dicts (``TrainConfig.to_dict()``).
+        config: the run's resolved config as plain dicts (``portable_config(cfg)``).
         resume: ``False`` moves what an earlier run wrote there to ``<output_dir>.previous-<n>``
             (Hydra's ``.hydra/`` and job log stay) and starts there afresh.
 

@@ -19,7 +19,7 @@ from typing import Any
 from torchrl.trainers import Trainer
 
 from torchrl_dicurl.trainers.assemble import Run, build_run
-from torchrl_dicurl.trainers.config import TrainConfig
+from torchrl_dicurl.trainers.config import TrainConfig, portable_config
 from torchrl_dicurl.trainers.run_dir import RunDirError, VerifiedCheckpointRotation
 from torchrl_dicurl.trainers.run_logger import GOALS_TABLE, METRICS_TABLE
 
@@ -57,7 +57,7 @@ def summarize(run: Run) -> dict[str, Any]:
         "steps_to_success_1.0": steps_to_success(history, 1.0),
         "final_success_rate": history[-1]["success_rate"] if history else None,
         "wall_clock_s": run.evaluation.wall_clock(),
-        "config": run.cfg.to_dict(),
+        "config": portable_config(run.cfg),
     }
 
 
