@@ -228,10 +228,14 @@ class AIMLoss(LossModule):
         """
         if scale not in AIM_SCALES:
             raise ValueError(f"AIMLoss.reward: scale must be one of {AIM_SCALES}, got {scale!r}")
-        params = {
-            name: value.detach()
-            for name, value in self.potential.named_parameters(remove_duplicate=False)
-        }
-        f = functional_call(self.potential, params, (achieved_goal, goal))
+        if torch.is_grad_enabled() and (achieved_goal.requires_grad or goal.requires_grad):
+            params = {
+                name: value.detach()
+                for name, value in self.potential.named_parameters(remove_duplicate=False)
+            }
+            f = functional_call(self.potential, params, (achieved_goal, goal))
+        else:  # the replay buffer's reward: no graph at all (a third of the sampling cost)
+            with torch.no_grad():
+                f = self.potential(achieved_goal, goal)
         sigma = self.reward_std.clamp_min(self.reward_eps)
         return (f - self.reward_mean) / (2.0 * sigma if scale == "2sigma" else sigma.square())

@@ -38,6 +38,7 @@ from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, Ru
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
 from torchrl_dicurl.trainers.algorithm import Algorithm2Hooks, register_algorithm2
 from torchrl_dicurl.trainers.builders import (
+    make_adam,
     make_ddpg_exploration,
     make_ddpg_loss,
     make_ddpg_networks,
@@ -343,7 +344,7 @@ def make_aim_hook(cfg: TrainConfig, aim_loss: AIMLoss, replay_buffer: ReplayBuff
     own = c.aim_buffer_capacity > 0
     buffer = make_her_replay_buffer(stored_reward, capacity=c.aim_buffer_capacity, her_ratio=cfg.agent.her_ratio,
                                     strategy=c.aim_her_strategy) if own else replay_buffer
-    return AIMHook(aim_loss, torch.optim.Adam(aim_loss.parameters(), lr=c.aim_lr), buffer,
+    return AIMHook(aim_loss, make_adam(aim_loss.parameters(), c.aim_lr), buffer,
                    every_steps=c.aim_every_steps, iterations=c.aim_iterations, batch_size=c.aim_batch_size,
                    fills_buffer=own)
 
@@ -356,7 +357,7 @@ def attach_diffusion_training(cfg: TrainConfig, teacher: GoalProposer, diffusion
                              action_mode="random" if c.q_action == "sampled" else "deterministic",
                              q_reduction=c.q_critic, aim_scale=c.aim_term_scale)
     loss.set_keys(task_goal=CURRICULUM_AIM_GOALS[c.aim_goal])
-    teacher.training_step = DiffusionTraining(loss, torch.optim.Adam(diffusion.parameters(), lr=c.diffusion_lr),
+    teacher.training_step = DiffusionTraining(loss, make_adam(diffusion.parameters(), c.diffusion_lr),
                                               iterations=c.iterations, batch_size=c.batch_size)
 
 

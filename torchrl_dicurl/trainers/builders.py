@@ -5,6 +5,7 @@ thing) so the training script reads as a list of parts.
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -120,6 +121,35 @@ def make_sac_networks(
     return actor, qvalue
 
 
+class ForeachSoftUpdate(SoftUpdate):
+    """TorchRL's :class:`~torchrl.objectives.SoftUpdate` in one ``torch._foreach_lerp_`` call.
+
+    The same update (``target <- (1 - tau) target + tau source`` for every target parameter)
+    as one fused call over all parameter tensors instead of one ``lerp_`` per tensor.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> actor, qvalue = make_sac_networks(make_env("PointUMaze"), hidden_dim=32)
+        >>> loss, updater = make_sac_loss(actor, qvalue)
+        >>> updater.step()
+    """
+
+    def step(self) -> None:
+        if not self.initialized:
+            raise RuntimeError(f"{type(self).__name__} must be initialized (init_()) before step()")
+        targets, sources = [], []
+        for key, source in self._sources.items(include_nested=True, leaves_only=True):
+            head, *rest = (key,) if isinstance(key, str) else key
+            targets.append(self._targets.get((f"target_{head}", *rest)).data)
+            sources.append(source.data)
+        torch._foreach_lerp_(targets, sources, 1 - self.eps)
+
+
+def make_adam(params: Iterable[Tensor], lr: float) -> torch.optim.Adam:
+    """Adam with the fused kernel (one call per step for all parameters, on CPU and CUDA)."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
+
+
 def make_sac_loss(
     actor: ProbabilisticActor,
     qvalue: ValueOperator,
@@ -161,9 +191,11 @@ def make_sac_loss(
         max_alpha=None if alpha_range is None else alpha_range[1],
         target_entropy="auto",  # -prod(action shape) = -|A|
         delay_qvalue=True,
+        # on CPU two plain calls of the critic beat one vmapped call (benchmarks/sac_update.py)
+        deactivate_vmap=next(qvalue.parameters()).device.type == "cpu",
     )
     loss.make_value_estimator(gamma=gamma)
-    return loss, SoftUpdate(loss, tau=tau)
+    return loss, ForeachSoftUpdate(loss, tau=tau)
 
 
 def make_ddpg_networks(
@@ -329,7 +361,7 @@ def make_ddpg_loss(
         clipped.set_keys(**{k: getattr(default.tensor_keys, k) for k in ("value", "reward", "done", "terminated")})
         # the property's setter; nn.Module.__setattr__ would register a submodule instead
         type(loss).value_estimator.fset(loss, clipped)
-    return loss, SoftUpdate(loss, eps=polyak)
+    return loss, ForeachSoftUpdate(loss, eps=polyak)
 
 
 TARGET_UPDATE_STAGES = {"step": "post_optim", "batch": "post_steps"}
@@ -384,7 +416,7 @@ def make_trainer(
         frame_skip=1,
         optim_steps_per_batch=max(1, round(agent.frames_per_batch * agent.updates_per_step)),
         loss_module=loss,
-        optimizer=torch.optim.Adam(loss.parameters(), lr=agent.lr),
+        optimizer=make_adam(loss.parameters(), agent.lr),
         optimization_stepper=DetachedOptimizationStepper(),
         logger=make_logger(cfg.logger, str(output_dir), exp_name="logs"),
         progress_bar=cfg.progress_bar,

@@ -33,10 +33,26 @@ logger = logging.getLogger(__name__)
 
 
 class DetachedOptimizationStepper(DefaultOptimizationStepper):
-    """TorchRL's default SAC step, returning detached losses so loggers get plain numbers."""
+    """TorchRL's default optimisation step without its per-step extras; returns detached losses.
+
+    The sum of the ``loss_*`` entries, backward, gradient clipping when the Trainer sets it,
+    the optimiser step and ``zero_grad(set_to_none=True)``. TorchRL's default also computes a
+    gradient norm at every step (a reduction per parameter tensor) that no hook here logs;
+    skipping it is part of what brings the SAC update near a plain PyTorch one
+    (``benchmarks/sac_update.py``). The losses come back detached so loggers get numbers.
+    """
 
     def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
-        return super().step(trainer, sub_batch).detach()
+        losses = trainer.compute_loss(sub_batch)
+        keys = [key for key in losses.keys() if key.startswith("loss")]
+        if self.loss_components is not None:
+            keys = [key for key in keys if key in self.loss_components]
+        sum(losses.get(key) for key in keys).backward()
+        if trainer.clip_norm is not None:  # the Trainer's default (None) clips nothing
+            self._compute_and_clip_grad_norm(trainer.optimizer, trainer.clip_grad_norm, trainer.clip_norm)
+        trainer.optimizer.step()
+        trainer.optimizer.zero_grad(set_to_none=True)
+        return losses.detach()
 
 
 class _Periodic:
