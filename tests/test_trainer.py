@@ -366,3 +366,37 @@ def test_presets_reach_every_part_they_switch(tiny_config, preset, expected):
     got = (run.diffusion.reverse_variance, loss.action_mode, loss.q_reduction, loss.tensor_keys.task_goal,
            loss.aim_scale, run.aim_loss.fit, residual)
     assert got == expected
+
+
+def test_success_metrics_of_a_history():
+    """First hit, sustained success and late success read the history as documented."""
+    from torchrl_dicurl.trainers import success_summary, sustained_success_step
+
+    rates = [0.0, 1.0, 0.0, 0.9, 1.0, 1.0, 1.0, 1.0, 0.8, 1.0]
+    history = [{"env_steps": 1000 * i, "success_rate": r} for i, r in enumerate(rates, 1)]
+    assert sustained_success_step(history, 0.9, 5) == 4000  # 4k..8k hold; the 1.0 at 2k does not
+    assert sustained_success_step(history, 1.0, 5) == 10000  # the 0.8 at 9k breaks 5k; 10k ends the run
+    assert sustained_success_step(history, 1.0, 5, run_complete=False) is None
+    assert sustained_success_step(history[:8], 1.0, 5, run_complete=True) == 5000  # the rest of the run holds
+    assert sustained_success_step(history[:8], 1.0, 5, run_complete=False) is None
+    summary = success_summary(history, run_complete=True)
+    assert summary["steps_to_success_1.0"] == 2000 and summary["steps_to_success_0.3"] == 2000
+    assert summary["steps_to_sustained_success_0.9"] == 4000
+    assert summary["final_success_rate"] == 1.0 and summary["evaluations"] == 10
+    assert summary["mean_success_last_10pct"] == pytest.approx(0.9)  # 9k and 10k: the last 10 % of 10k steps
+    assert success_summary(history[:9], run_complete=True)["mean_success_last_10pct"] == 0.8
+
+
+def test_stop_margin_runs_past_the_first_hit(tiny_config):
+    """With a margin the run goes on after the first hit and stops at hit + margin."""
+    from torchrl_dicurl.trainers.hooks import EvaluationHook
+
+    hook = EvaluationHook(None, None, stop_at_success=1.0, stop_margin_steps=2000)
+    hook.history = [{"env_steps": 1000, "success_rate": 1.0}, {"env_steps": 2000, "success_rate": 0.0}]
+    assert not hook.reached_stop()
+    hook.history.append({"env_steps": 3000, "success_rate": 0.0})
+    assert hook.reached_stop()  # the margin counts from the first hit, whatever follows
+    assert not EvaluationHook(None, None, stop_at_success=1.0).reached_stop()
+    hook.stop_margin_steps = 0
+    hook.history = hook.history[:1]
+    assert hook.reached_stop()

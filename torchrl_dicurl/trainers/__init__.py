@@ -27,7 +27,8 @@ from torchrl_dicurl.trainers.hooks import (
     EvaluationHook,
     NormalizerHook,
 )
-from torchrl_dicurl.trainers.runner import steps_to_success, summarize, train, train_run
+from torchrl_dicurl.trainers.runner import summarize, train, train_run
+from torchrl_dicurl.trainers.success import steps_to_success, success_summary, sustained_success_step
 
 __all__ = [
     "AIMHook",
@@ -48,6 +49,8 @@ __all__ = [
     "compose_config",
     "register_algorithm2",
     "steps_to_success",
+    "success_summary",
+    "sustained_success_step",
     "summarize",
     "train",
     "train_run",

@@ -406,6 +406,7 @@ def build_run(cfg: TrainConfig) -> Run:
         evaluation=EvaluationHook(
             task.eval_env, agent.actor, every_steps=cfg.eval_every_steps, episodes=cfg.eval_episodes,
             max_steps=task.horizon, table=METRICS_TABLE, stop_at_success=cfg.stop_at_success,
+            stop_margin_steps=cfg.stop_margin_steps,
             success_at=cfg.env.eval_success,
         ),
     )

@@ -219,7 +219,9 @@ class TrainConfig:
         progress_bar, logger: ``logger`` is ``"csv"``, ``"tensorboard"`` or ``"wandb"``.
         checkpoint_every_steps, resume: checkpointing.
         eval_every_steps, eval_episodes: deterministic test episodes on the true desired goal.
-        stop_at_success: end the run at the first evaluation reaching it (e.g. 1.0).
+        stop_at_success, stop_margin_steps: end the run ``stop_margin_steps`` env steps after
+            the first evaluation reaching ``stop_at_success`` (e.g. 1.0 and 5,000: five more
+            evaluations show whether the success holds).
 
     Examples:
         >>> cfg = TrainConfig(seed=3)
@@ -244,6 +246,7 @@ class TrainConfig:
     eval_every_steps: int = 1_000
     eval_episodes: int = 10
     stop_at_success: float | None = None
+    stop_margin_steps: int = 0
     env: EnvConfig = field(default_factory=EnvConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
@@ -330,6 +333,7 @@ def _unit_interval(cfg: TrainConfig) -> dict[str, float]:
 def _non_negative(cfg: TrainConfig) -> dict[str, float]:
     a, c = cfg.agent, cfg.curriculum
     return {
+        "stop_margin_steps": cfg.stop_margin_steps,
         "agent.init_random_steps": a.init_random_steps, "agent.noise_std": a.noise_std, "agent.action_l2": a.action_l2,
         "curriculum.iterations": c.iterations, "curriculum.goal_noise": c.goal_noise,
         "curriculum.pool_min_displacement": c.pool_min_displacement, "curriculum.start_weight": c.start_weight,

@@ -28,6 +28,7 @@ from torchrl.trainers import DefaultOptimizationStepper, Trainer, TrainerHookBas
 from torchrl_dicurl.curriculum.contract import EpisodeFeedback, GoalProposer, RefreshContext
 from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool
 from torchrl_dicurl.objectives.common import agent_q_value, optimizer_step, scalars
+from torchrl_dicurl.trainers.success import steps_to_success
 
 logger = logging.getLogger(__name__)
 
@@ -428,8 +429,10 @@ class EvaluationHook(TrainerHookBase):
         table: if given, every evaluation logs a row (``env_steps, success_rate,
             mean_final_distance, wall_clock_s``) to this table of the trainer's
             :class:`~torchrl_dicurl.trainers.run_logger.RunLogger` (``<output_dir>/<table>.csv``).
-        stop_at_success: if given, the first evaluation whose success rate reaches it asks the
-            trainer to stop (benchmarks of "steps to success" need nothing after it).
+        stop_at_success: if given, the trainer stops ``stop_margin_steps`` env steps after the
+            first evaluation whose success rate reaches it.
+        stop_margin_steps: how long the run goes on after that first hit (0: it stops at the
+            hit; a margin of a few evaluations shows whether the success holds).
         success_at: ``"any"`` (the mazes: the goal reached at any step) or ``"final"``
             (Fetch, as HER/HGG report it: the object at the goal at the last step).
 
@@ -450,6 +453,7 @@ class EvaluationHook(TrainerHookBase):
         table: str | None = None,
         success_key: str = "is_success",
         stop_at_success: float | None = None,
+        stop_margin_steps: int = 0,
         success_at: str = "any",
     ) -> None:
         if success_at not in ("any", "final"):
@@ -457,6 +461,7 @@ class EvaluationHook(TrainerHookBase):
         self.success_at = success_at
         self.env = env
         self.stop_at_success = stop_at_success
+        self.stop_margin_steps = stop_margin_steps
         self.policy = policy
         self.episodes = episodes
         self.max_steps = max_steps
@@ -503,10 +508,11 @@ class EvaluationHook(TrainerHookBase):
         return {"eval/success_rate": row["success_rate"], "eval/mean_final_distance": row["mean_final_distance"], "log_pbar": True}
 
     def reached_stop(self) -> bool:
-        """Whether an evaluation so far reached ``stop_at_success``."""
-        if self.stop_at_success is None:
+        """Whether ``stop_margin_steps`` have passed since an evaluation reached ``stop_at_success``."""
+        if self.stop_at_success is None or not self.history:
             return False
-        return any(row["success_rate"] >= self.stop_at_success - 1e-9 for row in self.history)
+        first_hit = steps_to_success(self.history, self.stop_at_success)
+        return first_hit is not None and self.history[-1]["env_steps"] >= first_hit + self.stop_margin_steps
 
     def state_dict(self) -> dict[str, Any]:
         return {"history": list(self.history), "last": self._period.last, "wall_clock": self.wall_clock()}

@@ -30,7 +30,7 @@ IDENTITY_FILE = "run.json"
 CHECKSUM_FILE = "sha256.json"
 MANAGEMENT_KEYS = frozenset({
     "total_steps", "output_dir", "device", "num_threads", "progress_bar", "logger", "checkpoint_every_steps",
-    "resume", "stop_at_success",
+    "resume", "stop_at_success", "stop_margin_steps",
 })
 """Settings that say how a run is managed, not what it is: changing them continues the run."""
 

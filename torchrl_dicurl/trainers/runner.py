@@ -22,40 +22,27 @@ from torchrl_dicurl.trainers.assemble import Run, build_run
 from torchrl_dicurl.trainers.config import TrainConfig, portable_config
 from torchrl_dicurl.trainers.run_dir import RunDirError, VerifiedCheckpointRotation
 from torchrl_dicurl.trainers.run_logger import GOALS_TABLE, METRICS_TABLE
+from torchrl_dicurl.trainers.success import success_summary
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["config_from_hydra", "main_from_cli", "resume_if_possible", "steps_to_success", "stop_on_signals",
+__all__ = ["config_from_hydra", "main_from_cli", "resume_if_possible", "stop_on_signals",
            "summarize", "train", "train_run"]
 
 SUCCESS_THRESHOLDS = (0.3, 1.0)
 
 
-def steps_to_success(history: list[dict[str, float]], threshold: float) -> int | None:
-    """Env steps of the first evaluation whose success rate reaches ``threshold`` (or None).
-
-    Examples:
-        >>> steps_to_success([{"env_steps": 1000, "success_rate": 0.2},
-        ...                   {"env_steps": 2000, "success_rate": 0.3}], 0.3)
-        2000
-    """
-    for row in history:
-        if row["success_rate"] >= threshold - 1e-9:
-            return int(row["env_steps"])
-    return None
-
-
 def summarize(run: Run) -> dict[str, Any]:
-    """The run's ``summary.json`` content: steps to success 0.3 and 1.0, final success, time."""
+    """The run's ``summary.json`` content: first hits of 0.3 and 1.0, sustained success, final
+    and late success (:func:`~torchrl_dicurl.trainers.success.success_summary`), time."""
     history = run.evaluation.history
     return {
         "env": run.cfg.env.name,
         "method": run.cfg.method,
         "seed": run.cfg.seed,
         "env_steps": run.trainer.collected_frames,
-        "steps_to_success_0.3": steps_to_success(history, 0.3),
-        "steps_to_success_1.0": steps_to_success(history, 1.0),
-        "final_success_rate": history[-1]["success_rate"] if history else None,
+        "budget_steps": run.cfg.total_steps,
+        **success_summary(history, run_complete=run.trainer.collected_frames >= run.cfg.total_steps),
         "wall_clock_s": run.evaluation.wall_clock(),
         "config": portable_config(run.cfg),
     }
