@@ -79,7 +79,8 @@ THRESHOLDS = (1.0, 0.3)
 
 METHOD_LABELS = {
     "dicurl": "DiCuRL", "dicurl_st": "DiCuRL (s_T)", "dicurl_no_q": "DiCuRL, no Q in Eq. 11 (xi_q=0)",
-    "dicurl_no_aim": "DiCuRL, no AIM in Eq. 11 (xi_r=0)", "sac": "SAC", "sac_random_start": "SAC (random start)",
+    "dicurl_no_aim": "DiCuRL, no AIM in Eq. 11 (xi_r=0)", "sac": "SAC + HER + AIM", "sac_random_start": "SAC + HER + AIM (random start)",
+    "plain_sac": "SAC (Fig. 5: sparse reward, no HER)",
     "ddpg_her": "DDPG + HER (Fetch)", "hgg": "HGG + DDPG (Fetch)",
 }
 
@@ -222,8 +223,8 @@ def sweep_command(
     ``output_dir`` (:data:`LAYOUT`).
 
     Args:
-        methods: ``method`` values: ``dicurl``, ``dicurl_st``, ``sac``, ``sac_random_start``
-            on the mazes; ``ddpg_her``, ``hgg``, ``dicurl`` on the Fetch tasks.
+        methods: ``method`` values: ``dicurl``, ``dicurl_st``, ``sac``, ``sac_random_start`` on the
+            mazes (``plain_sac`` in a grid of its own, with the override ``preset=plain_sac``); ``ddpg_her``, ``hgg``, ``dicurl`` on the Fetch tasks.
         envs: maze names (``PointUMaze``, ...), or Fetch tasks (``FetchPush``, ...): the
             ``env=`` config group options.
         seeds: seeds of every (env, method).
@@ -647,7 +648,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      "or submitit (SLURM) launcher. Every job's config is composed and checked "
                                      "first; a bad setting is refused before anything is launched.")
     run.add_argument("--methods", type=_names, default="dicurl,sac",
-                     help="comma-separated method= values: dicurl, dicurl_st, sac, sac_random_start on the "
+                     help="comma-separated method= values: dicurl, dicurl_st, sac, sac_random_start, plain_sac on the "
                           "mazes; ddpg_her, hgg, dicurl on the Fetch tasks (default: %(default)s)")
     run.add_argument("--envs", type=_names, default="PointUMaze",
                      help="comma-separated mazes, or Fetch tasks (FetchPush,FetchPickAndPlace) (default: %(default)s)")

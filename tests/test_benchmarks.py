@@ -91,10 +91,10 @@ def test_tables_mean_std_not_reached_and_paper_columns(grid):
     dicurl = _cell(table2, "DiCuRL", "PointUMaze", "ours")
     assert (dicurl["mean"], dicurl["std"], dicurl["seeds"], dicurl["seeds_reached"]) == (25_000, 5_000, 3, 2)
     assert dicurl["text"] == "25,000 +- 5,000 (2 of 3 seeds reached)"
-    sac = _cell(table2, "SAC", "PointUMaze", "ours")
+    sac = _cell(table2, "SAC + HER + AIM", "PointUMaze", "ours")
     assert sac["mean"] is None and sac["text"] == "not reached (0 of 2 seeds in 60,000 steps)"
     assert _cell(table4, "DiCuRL", "PointUMaze", "ours")["text"] == "14,000 +- 3,266"  # population std
-    assert _cell(table4, "SAC", "PointUMaze", "ours")["text"] == "50,000 +- 0 (1 of 2 seeds reached)"
+    assert _cell(table4, "SAC + HER + AIM", "PointUMaze", "ours")["text"] == "50,000 +- 0 (1 of 2 seeds reached)"
     assert _cell(table2, "DiCuRL", "PointNMaze", "ours")["text"] == se.NOT_RUN
 
     paper = _cell(table2, "DiCuRL", "PointUMaze", "paper")
@@ -112,7 +112,7 @@ def test_tables_mean_std_not_reached_and_paper_columns(grid):
     assert ("| DiCuRL (`dicurl`) | 25,000 +- 5,000 (2 of 3 seeds reached) | 28,333 +- 3,036 | — "
             "| 108,428 +- 34,718 | — | 305,833 +- 43,225 |") in markdown
     assert "| OUTPACE | — | 29,800 +- 4,166 |" in markdown
-    assert "| SAC (`sac`) | not reached (0 of 2 seeds in 60,000 steps) | — |" in markdown
+    assert "| SAC + HER + AIM (`sac`) | not reached (0 of 2 seeds in 60,000 steps) | — |" in markdown
 
 
 def test_table_command_writes_markdown_csv_and_figure(grid, tmp_path, capsys):
@@ -385,7 +385,7 @@ def test_ablations_are_rows_of_their_own(tmp_path, flat):
     assert "| DiCuRL (`dicurl`) | 20,000 +- 0 |" in text
     assert "| DiCuRL, no Q in Eq. 11 (xi_q=0) (`dicurl_no_q`) | 40,000 +- 0 |" in text
     assert "| DiCuRL, no AIM in Eq. 11 (xi_r=0) (`dicurl_no_aim`) | not reached (0 of 1 seeds in 60,000 steps) |" in text
-    assert "| SAC (`sac`) | 30,000 +- 0 |" in text  # SAC has no Eq. 11 to ablate
+    assert "| SAC + HER + AIM (`sac`) | 30,000 +- 0 |" in text  # SAC has no Eq. 11 to ablate
     with open(tmp_path / "out" / "per_seed.csv") as f:
         assert {r["run"]: r["method"] for r in csv.DictReader(f)} == {
             "full": "dicurl", "no_q": "dicurl_no_q", "no_aim": "dicurl_no_aim", "sac": "sac"}

@@ -400,3 +400,24 @@ def test_stop_margin_runs_past_the_first_hit(tiny_config):
     hook.stop_margin_steps = 0
     hook.history = hook.history[:1]
     assert hook.reached_stop()
+
+
+def test_plain_sac_is_the_papers_fig5_sac(tiny_config):
+    """preset=plain_sac: the sparse reward on the stored goals, no AIM, no residual goals."""
+    run = build_run(tiny_config("preset=plain_sac", "total_steps=200"))
+    assert run.cfg.method == "plain_sac" and run.aim_loss is None and "aim" not in run.trainer._modules
+    assert run.replay_buffer.aim_reward is None
+    assert not any(isinstance(t, ResidualGoalTransform) for t in run.train_env.transform)
+    seen = []
+    run.trainer.register_op("process_optim_batch", lambda batch: seen.append(batch.clone()) or batch)
+    run.trainer.train()
+    batch = seen[-1]
+    stored_goals = run.replay_buffer.storage[: len(run.replay_buffer)]["desired_goal"]
+    assert (batch["desired_goal"][:, None] == stored_goals[None]).all(-1).any(-1).all()  # nothing relabelled
+    reached = (batch["next", "achieved_goal"] - batch["desired_goal"]).norm(dim=-1, keepdim=True) <= 0.5
+    torch.testing.assert_close(batch["next", "reward"], reached.float() - 1.0)  # sparse: 0 at the goal, else -1
+
+
+def test_plain_sac_refuses_the_maze_recipe(tiny_config):
+    with pytest.raises(ValueError, match="preset=plain_sac"):
+        tiny_config("method=plain_sac")

@@ -216,6 +216,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "hgg": _hgg_teacher,
     "sac": _task_goal_teacher,
     "sac_random_start": _task_goal_teacher,
+    "plain_sac": _task_goal_teacher,
     "ddpg_her": _task_goal_teacher,
 }
 """``method`` -> the builder of its teacher; a new teacher is one entry here."""

@@ -25,12 +25,18 @@ from torchrl_dicurl.modules.diffusion import REVERSE_VARIANCES
 from torchrl_dicurl.objectives.aim import AIM_FITS, AIM_SCALES
 from torchrl_dicurl.objectives.common import Q_REDUCTIONS
 
-METHODS = ("dicurl", "dicurl_st", "hgg", "sac", "sac_random_start", "ddpg_her")
+METHODS = ("dicurl", "dicurl_st", "hgg", "sac", "sac_random_start", "plain_sac", "ddpg_her")
 """Training variants, each a teacher (see :data:`~torchrl_dicurl.trainers.assemble.METHOD_TEACHERS`):
 DiCuRL, its s_T strategy (Supp. B), HGG (Fetch), and no curriculum -- ``sac`` / ``ddpg_her``
-from the fixed start and ``sac_random_start`` from a random feasible start (Fig. 5). The
+from the fixed start and ``sac_random_start`` from a random feasible start, both with the
+maze recipe's HER, AIM reward and residual goals; ``plain_sac`` is the paper's Fig. 5 SAC
+(sparse reward, no HER, no residual goals: :data:`PLAIN_SAC_SETTINGS`, set by
+``preset=plain_sac``). The
 ablations of Fig. 4 are ``method=dicurl curriculum.xi_q=0`` (no Q) and ``curriculum.xi_r=0``
 (no AIM)."""
+
+PLAIN_SAC_SETTINGS = {"agent.reward": "sparse", "agent.her_ratio": 0.0, "curriculum.residual_goals": False}
+"""What ``method=plain_sac`` stands for; a run with other values is refused rather than mislabelled."""
 
 CURRICULUM_AIM_GOALS = {"pursued": "desired_goal", "task": "task_goal"}
 """``curriculum.aim_goal`` -> the replay key ``DiffusionGoalLoss`` reads the AIM term's goal from."""
@@ -359,6 +365,13 @@ def validate(cfg: TrainConfig) -> None:
                if value not in allowed]
     if not 0 < cfg.agent.alpha_min <= cfg.agent.alpha_max:
         errors.append(f"need 0 < agent.alpha_min <= agent.alpha_max, got {cfg.agent.alpha_min} and {cfg.agent.alpha_max}")
+    if cfg.method == "plain_sac":
+        actual = {"agent.reward": cfg.agent.reward, "agent.her_ratio": cfg.agent.her_ratio,
+                  "curriculum.residual_goals": cfg.curriculum.residual_goals}
+        wrong = [f"{key}={actual[key]}" for key, value in PLAIN_SAC_SETTINGS.items() if actual[key] != value]
+        if wrong:
+            errors.append(f"method=plain_sac is SAC with {PLAIN_SAC_SETTINGS} (paper Fig. 5), got {', '.join(wrong)}: "
+                          "use preset=plain_sac, or method=sac for SAC with the maze recipe")
     if cfg.method == "hgg" and cfg.agent.algorithm != "ddpg":
         errors.append("method=hgg values trajectories with DDPG's critic: use agent=ddpg_her (train_fetch.py)")
     if cfg.env.is_fetch and cfg.curriculum.residual_goals:
