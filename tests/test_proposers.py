@@ -76,7 +76,7 @@ def test_diffusion_select_samples_then_selects():
     torch.manual_seed(1)
     candidates = proposer.diffusion.sample(states).clamp(LOW, HIGH)
     assert candidates.shape == (9, 12, 2)
-    expected = select_curriculum_goals(candidates, desired, cost="distance")
+    expected = select_curriculum_goals(candidates, desired, cost="distance", pick="last")  # the teacher default
     torch.testing.assert_close(selection.goals, expected.goals)
     torch.testing.assert_close(proposer.pool, expected.goals)
     assert proposer.pool.shape == (5, 2) and in_bounds(proposer.pool)

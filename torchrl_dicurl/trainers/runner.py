@@ -29,7 +29,6 @@ logger = logging.getLogger(__name__)
 __all__ = ["config_from_hydra", "main_from_cli", "resume_if_possible", "stop_on_signals",
            "summarize", "train", "train_run"]
 
-SUCCESS_THRESHOLDS = (0.3, 1.0)
 
 
 def summarize(run: Run) -> dict[str, Any]:

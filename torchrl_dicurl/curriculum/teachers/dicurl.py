@@ -136,8 +136,8 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
             callable; see :func:`~torchrl_dicurl.curriculum.select_curriculum_goals`.
         solver: ``"auto"``, ``"assignment"`` or ``"networkx"``.
         pick: which goal of a matched trajectory's set enters the pool, ``"nearest"`` to
-            its desired goal or ``"last"`` (from its last state, the authors' code).
-            Defaults to ``"nearest"``.
+            its desired goal or ``"last"`` (from its last state, the authors' code, and
+            what every committed run used). Defaults to ``"last"``.
         start_weight: weight of HGG's initial-state term in the selection cost; when
             positive, a refresh reads the tasks' initial goals. Defaults to 0 (mazes; the
             authors' Fetch code uses 3 with the ``"distance"`` cost).
@@ -173,7 +173,7 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         noise_std: float = 0.5,
         cost: str | CostFn = "spread",
         solver: str = "auto",
-        pick: str = "nearest",
+        pick: str = "last",
         start_weight: float = 0.0,
         n_desired_goals: int = 100,
         capacity: int = 1024,
