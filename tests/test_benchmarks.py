@@ -467,3 +467,19 @@ def test_fetch_contact_tells_a_touched_and_a_lifted_object_from_an_untouched_one
     assert stats[0]["success"] == 0.0  # the hard area's goal is far from the object's start
     gripper_to_object = (still["next", "achieved_goal"] - still["next", "observation"][:, :3]).norm(dim=-1).min()
     assert stats[0]["closest"] == pytest.approx(gripper_to_object.item(), abs=1e-5)
+
+
+def test_gpu_check_trains_and_finds_a_tensor_off_the_device(tmp_path):
+    """The device check passes a run whose parts are all on the device and names one that is not."""
+    import gpu_check
+
+    from tests.conftest import TINY_MAZE
+    from torchrl_dicurl.trainers import build_run, compose_config
+
+    out = tmp_path / "check.json"
+    assert gpu_check.main(["--device", "cpu", "--steps", "300", "--no-baseline", "--output", str(out), *TINY_MAZE]) == 0
+    result = json.loads(out.read_text())
+    assert result["misplaced_before"] == result["misplaced_after"] == [] and result["env_steps_per_s"] > 0
+    run = build_run(compose_config("train_dicurl", [*TINY_MAZE, f"output_dir={tmp_path / 'run'}"]))
+    run.diffusion.register_buffer("stray", torch.zeros(1, device="meta"))
+    assert gpu_check.misplaced(run, torch.device("cpu")) == ["proposer.diffusion.stray on meta"]

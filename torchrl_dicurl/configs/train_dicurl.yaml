@@ -1,4 +1,5 @@
-# DiCuRL on the paper's point mazes (the defaults are TrainConfig's: the authors' settings).
+# DiCuRL on the paper's point mazes: TrainConfig's settings with the maze groups' sizes (3 x 256 SAC,
+# 50 Eq. 11 steps at batch 256; preset=authors for the authors' 3 x 512 and 300 at 700).
 # The env group comes after agent and curriculum so that a maze's own settings (PointSpiralMaze's
 # AIM) win; a preset (preset=paper | preset=authors, docs/fidelity.md) comes after that.
 defaults:

@@ -143,6 +143,7 @@ def make_her_replay_buffer(
     her_ratio: float = 0.8,
     success_distance: float | None = None,
     strategy: str = "future",
+    device: torch.device | str = "cpu",
 ) -> GoalReplayBuffer:
     """A :class:`GoalReplayBuffer` on a lazy tensor storage (by default HER's "future" strategy).
 
@@ -160,6 +161,7 @@ def make_her_replay_buffer(
             :class:`GoalReplayBuffer`; ``None`` keeps the stored flags (Fetch).
         strategy: where relabelled goals come from: ``"future"`` (later in the episode, as
             HER), ``"episode"`` (anywhere in it), ``"final"`` or ``"random"``.
+        device: where the storage lives (``"cuda"``: sampling and relabelling stay on the GPU).
 
     Returns:
         The replay buffer.
@@ -180,7 +182,7 @@ def make_her_replay_buffer(
         # TorchRL's default, the achieved goal before it, never offers the last one reached
         achieved_goal_key=("next", "achieved_goal"),
         # no default batch size: the agent, the AIM and the curriculum each sample their own
-        storage=LazyTensorStorage(capacity),
+        storage=LazyTensorStorage(capacity, device=device),
         success_distance=success_distance,
         aim_reward=reward if is_aim else None,
     )

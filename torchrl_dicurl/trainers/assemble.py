@@ -232,7 +232,7 @@ def make_diffusion(cfg: TrainConfig, task: Task) -> GoalDiffusion:
         GoalDenoiser(task.goal_dim, task.obs_dim, hidden_dim=c.denoiser_hidden_dim),
         n_steps=c.diffusion_steps, goal_low=task.gym.goal_low, goal_high=task.gym.goal_high,
         reverse_variance=c.reverse_variance,
-    )
+    ).to(cfg.device)
 
 
 def make_train_env(
@@ -321,7 +321,7 @@ def make_aim_loss(cfg: TrainConfig, task: Task) -> AIMLoss:
     goal_scale = _input_scales(task)["goal_scale"] if cfg.agent.scale_inputs else None
     return AIMLoss(AIMPotential(task.goal_dim, goal_scale=goal_scale), lambda_=c.aim_lambda,
                    goal_noise_std=c.aim_goal_noise, smoothness_margin=c.aim_smoothness_margin,
-                   reward_normalization=c.aim_reward_normalization, fit=c.aim_fit)
+                   reward_normalization=c.aim_reward_normalization, fit=c.aim_fit).to(cfg.device)
 
 
 def make_replay_buffer(cfg: TrainConfig, task: Task, aim_loss: AIMLoss | None) -> ReplayBuffer:
@@ -334,7 +334,7 @@ def make_replay_buffer(cfg: TrainConfig, task: Task, aim_loss: AIMLoss | None) -
     reward = AIMRewardTransform(aim_loss) if cfg.agent.reward == "aim" else sparse_reward
     return make_her_replay_buffer(
         reward, capacity=cfg.agent.buffer_capacity, her_ratio=cfg.agent.her_ratio,
-        success_distance=threshold if cfg.env.terminate_on_success else None,
+        success_distance=threshold if cfg.env.terminate_on_success else None, device=cfg.device,
     )
 
 
@@ -344,7 +344,7 @@ def make_aim_hook(cfg: TrainConfig, aim_loss: AIMLoss, replay_buffer: ReplayBuff
     c = cfg.curriculum
     own = c.aim_buffer_capacity > 0
     buffer = make_her_replay_buffer(stored_reward, capacity=c.aim_buffer_capacity, her_ratio=cfg.agent.her_ratio,
-                                    strategy=c.aim_her_strategy) if own else replay_buffer
+                                    strategy=c.aim_her_strategy, device=cfg.device) if own else replay_buffer
     return AIMHook(aim_loss, make_adam(aim_loss.parameters(), c.aim_lr), buffer,
                    every_steps=c.aim_every_steps, iterations=c.aim_iterations, batch_size=c.aim_batch_size,
                    fills_buffer=own)
@@ -384,7 +384,7 @@ def build_run(cfg: TrainConfig) -> Run:
     output_dir = prepare_run(cfg)
     task = make_task(cfg)
     diffusion = make_diffusion(cfg, task) if cfg.uses_diffusion else None
-    teacher = METHOD_TEACHERS[cfg.method](cfg, task, diffusion)
+    teacher = METHOD_TEACHERS[cfg.method](cfg, task, diffusion).to(cfg.device)
     train_env, curriculum = make_train_env(cfg, task, teacher, diffusion)
     agent = AGENT_BUILDERS[cfg.agent.algorithm](cfg, task, train_env)
     aim_loss = make_aim_loss(cfg, task) if cfg.agent.reward == "aim" or cfg.uses_diffusion else None

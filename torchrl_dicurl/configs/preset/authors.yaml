@@ -1,8 +1,13 @@
 # @package _global_
 # preset=authors: follow the authors' code where it differs from the paper's text
-# (docs/fidelity.md), with their sizes (TrainConfig's defaults: 3 x 512 SAC, batch 512,
-# 300 Eq. 11 steps at batch 700 every 25 episodes).
+# (docs/fidelity.md), with their sizes: 3 x 512 SAC at batch 512, 300 Eq. 11 steps at batch 700
+# every 25 episodes (TrainConfig's defaults; the maze recipe's own are 3 x 256, 256, 50 at 256).
+agent:
+  hidden_dim: 512
+  batch_size: 512
 curriculum:
+  iterations: 300
+  batch_size: 700
   reverse_variance: posterior   # their sampler's posterior variance
   q_action: sampled             # a policy sample, no gradient through the actor
   q_critic: first               # Q1
