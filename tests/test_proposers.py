@@ -355,3 +355,24 @@ def test_hgg_refresh_needs_the_critic_and_the_pooled_achieved_goals(fetch_ddpg_l
     with pytest.raises(KeyError, match="pass it in extra_keys"):
         proposer.refresh(RefreshContext(rb, fetch_pool(extra_keys=()), agent_loss=fetch_ddpg_loss, **samplers))
     assert len(proposer.pool) == 0  # a failed refresh leaves the curriculum as it was
+
+
+def test_cyclic_pool_order_hands_out_slots_in_turn():
+    """order="cyclic": the n-th goal handed out is slot n mod pool size, across calls and a reload."""
+    from torchrl_dicurl.curriculum.teachers.pool import PoolGoalProposer
+
+    proposer = PoolGoalProposer(2, noise_std=0.0, order="cyclic")
+    proposer.set_pool(torch.arange(6.0).reshape(3, 2))
+    _, first = proposer.propose_with_ids(torch.zeros(2, 2))
+    _, second = proposer.propose_with_ids(torch.zeros(2, 2))
+    assert first.tolist() == [0, 1] and second.tolist() == [2, 0]
+    again = PoolGoalProposer(2, noise_std=0.0, order="cyclic")
+    again.load_state_dict(proposer.state_dict())
+    goals, ids = again.propose_with_ids(torch.zeros(1, 2))
+    assert ids.tolist() == [1] and goals.tolist() == [[2.0, 3.0]]
+    uniform = PoolGoalProposer(2, noise_std=0.0)
+    uniform.set_pool(torch.arange(6.0).reshape(3, 2))
+    torch.manual_seed(0)
+    assert len(set(uniform.propose_with_ids(torch.zeros(64, 2))[1].tolist())) == 3  # not in turn
+    with pytest.raises(ValueError, match="order must be one of"):
+        PoolGoalProposer(2, order="random")

@@ -187,13 +187,14 @@ def _diffusion_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | 
     return DiffusionGoalProposer(
         diffusion, goal_low=low, goal_high=high, noise_std=c.goal_noise, cost=c.selection_cost, pick=c.selection_pick,
         start_weight=c.start_weight, n_desired_goals=c.n_desired_goals, refresh_every=c.every_episodes,
+        order=c.pool_order,
     )
 
 
 def _final_state_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
     low, high = curriculum_goal_box(task.gym)
     return FinalStateGoalProposer(diffusion, goal_low=low, goal_high=high, noise_std=cfg.curriculum.goal_noise,
-                                  refresh_every=cfg.curriculum.every_episodes)
+                                  refresh_every=cfg.curriculum.every_episodes, order=cfg.curriculum.pool_order)
 
 
 def _hgg_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:

@@ -20,6 +20,7 @@ from typing import Any
 from torchrl.data.replay_buffers.her import HindsightStrategy
 
 from torchrl_dicurl.curriculum.selection import PICKS
+from torchrl_dicurl.curriculum.teachers.pool import POOL_ORDERS
 from torchrl_dicurl.envs.registration import FETCH_GOAL_AREAS
 from torchrl_dicurl.modules.diffusion import REVERSE_VARIANCES
 from torchrl_dicurl.objectives.aim import AIM_FITS, AIM_SCALES
@@ -140,6 +141,8 @@ class CurriculumConfig:
         pool_repeat_to_capacity: HGG's ``pad()`` of a small pool.
         n_desired_goals: ``K``, desired goals matched per refresh (authors: 100; HGG: 50).
         goal_noise: std of the noise added to picked pool goals (authors: 0.5; Fetch: 0).
+        pool_order: how a reset picks its pool goal, ``"uniform"`` (ours) or ``"cyclic"``
+            (the authors' code: episode ``n`` takes slot ``n mod K``).
         selection_cost: ``"spread"`` (Eq. 12) or ``"distance"`` (the authors' Fetch code).
         selection_pick: the goal of a matched set that enters the pool, ``"last"`` (authors)
             or ``"nearest"``.
@@ -178,6 +181,7 @@ class CurriculumConfig:
     pool_repeat_to_capacity: bool = False
     n_desired_goals: int = 100
     goal_noise: float = 0.5
+    pool_order: str = "uniform"
     selection_cost: str = "spread"
     selection_pick: str = "last"
     start_weight: float = 0.0
@@ -318,6 +322,7 @@ def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
         "agent.reward": (cfg.agent.reward, ("aim", "sparse")),
         "curriculum.selection_cost": (cfg.curriculum.selection_cost, ("spread", "distance")),
         "curriculum.selection_pick": (cfg.curriculum.selection_pick, PICKS),
+        "curriculum.pool_order": (cfg.curriculum.pool_order, POOL_ORDERS),
         "curriculum.aim_goal": (cfg.curriculum.aim_goal, tuple(CURRICULUM_AIM_GOALS)),
         "curriculum.q_action": (cfg.curriculum.q_action, ("deterministic", "sampled")),
         "curriculum.q_critic": (cfg.curriculum.q_critic, tuple(Q_REDUCTIONS)),

@@ -16,3 +16,4 @@ curriculum:
   aim_fit: members              # Eq. 4 on each ensemble member
   residual_goals: true          # from OUTPACE
   selection_pick: last
+  pool_order: cyclic            # episode n trains on pool slot n mod 100

@@ -9,3 +9,4 @@ curriculum:
   aim_term_scale: 2sigma        # Sec. 3.3: (f - mu) / (2 sigma)
   aim_fit: mean
   residual_goals: false         # not in the paper
+  pool_order: uniform           # Algorithm 2 samples the curriculum goal from the selected set

@@ -73,13 +73,14 @@ class _DiffusionPoolProposer(PoolGoalProposer):
         noise_std: float = 0.5,
         capacity: int = 1024,
         refresh_every: int = 25,
+        order: str = "uniform",
     ) -> None:
         if goal_low is None and goal_high is None:  # default: the diffusion model's clamp
             goal_low = getattr(diffusion, "goal_low", None)
             goal_high = getattr(diffusion, "goal_high", None)
         super().__init__(
             int(diffusion.goal_dim), goal_low=goal_low, goal_high=goal_high,
-            noise_std=noise_std, capacity=capacity, refresh_every=refresh_every,
+            noise_std=noise_std, capacity=capacity, refresh_every=refresh_every, order=order,
         )
         self.diffusion = diffusion
         self.training_step = training
@@ -144,6 +145,9 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         n_desired_goals: ``K``, desired goals matched per refresh (authors: 100).
         capacity: most goals the pool holds (at least ``K``). Defaults to 1024.
         refresh_every: finished episodes between refreshes (authors: 25).
+        order: how goals are picked from the pool at reset: ``"uniform"`` or ``"cyclic"``
+            (the authors' code: episode ``n`` takes slot ``n mod K``); see
+            :class:`~torchrl_dicurl.curriculum.teachers.pool.PoolGoalProposer`.
 
     Examples:
         >>> import torch
@@ -178,10 +182,11 @@ class DiffusionGoalProposer(_DiffusionPoolProposer):
         n_desired_goals: int = 100,
         capacity: int = 1024,
         refresh_every: int = 25,
+        order: str = "uniform",
     ) -> None:
         super().__init__(
             diffusion, training=training, goal_low=goal_low, goal_high=goal_high, noise_std=noise_std,
-            capacity=capacity, refresh_every=refresh_every,
+            capacity=capacity, refresh_every=refresh_every, order=order,
         )
         if pick not in PICKS:
             raise ValueError(f"pick must be one of {PICKS}, got {pick!r}.")
@@ -251,6 +256,7 @@ class FinalStateGoalProposer(_DiffusionPoolProposer):
         noise_std: as for :class:`DiffusionGoalProposer`.
         capacity: as for :class:`DiffusionGoalProposer`.
         refresh_every: as for :class:`DiffusionGoalProposer`.
+        order: as for :class:`DiffusionGoalProposer`.
 
     Examples:
         >>> import torch

@@ -21,13 +21,18 @@ from torchrl_dicurl.modules.diffusion import goal_bounds
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Bound", "PoolGoalProposer"]
+__all__ = ["POOL_ORDERS", "Bound", "PoolGoalProposer"]
 
 Bound = float | Sequence[float] | Tensor | None
 
 
+POOL_ORDERS = ("uniform", "cyclic")
+"""How a pool goal is picked at reset: uniformly at random, or slot ``n mod pool size`` for the
+``n``-th goal handed out (the authors' code: episode ``n`` trains on slot ``n mod 100``)."""
+
+
 class PoolGoalProposer(GoalProposer):
-    """A pool of goals, picked uniformly with Gaussian noise and clipped to the goal box.
+    """A pool of goals, picked uniformly (or in turn) with Gaussian noise, clipped to the goal box.
 
     Subclasses fill the pool in :meth:`refresh` with :meth:`set_pool`. Before the first
     refresh the pool is empty and :meth:`propose` returns the task goal (Algorithm 2,
@@ -43,6 +48,9 @@ class PoolGoalProposer(GoalProposer):
         noise_std: std of the Gaussian noise added to each picked goal.
         capacity: most goals the pool holds; fixed so a refresh can write in place.
         refresh_every: finished episodes between refreshes (``None``: never).
+        order: ``"uniform"`` (each goal a uniform pick) or ``"cyclic"`` (the ``n``-th goal
+            handed out is slot ``n mod pool size``, counting on across refreshes; see
+            :data:`POOL_ORDERS`).
 
     Examples:
         >>> import torch
@@ -62,8 +70,11 @@ class PoolGoalProposer(GoalProposer):
         noise_std: float = 0.5,
         capacity: int = 1024,
         refresh_every: int | None = None,
+        order: str = "uniform",
     ) -> None:
         super().__init__()
+        if order not in POOL_ORDERS:
+            raise ValueError(f"order must be one of {POOL_ORDERS}, got {order!r}.")
         if noise_std < 0:
             raise ValueError(f"noise_std must be >= 0, got {noise_std}.")
         if capacity < 1:
@@ -79,6 +90,8 @@ class PoolGoalProposer(GoalProposer):
         self.register_buffer("_noise_std", torch.tensor(float(noise_std)))
         self.register_buffer("_pool", torch.zeros(self.capacity, self.goal_dim))
         self.register_buffer("pool_size", torch.zeros((), dtype=torch.long))
+        self.order = order
+        self.register_buffer("goals_handed_out", torch.zeros((), dtype=torch.long))
 
     @property
     def noise_std(self) -> float:
@@ -131,7 +144,12 @@ class PoolGoalProposer(GoalProposer):
         if size == 0:
             no_ids = torch.full((task_goal.shape[0],), NO_GOAL_ID, dtype=torch.long, device=task_goal.device)
             return task_goal.clone(), no_ids
-        picks = torch.randint(size, (task_goal.shape[0],), device=self._pool.device)
+        n = task_goal.shape[0]
+        if self.order == "cyclic":
+            picks = (self.goals_handed_out + torch.arange(n, device=self._pool.device)) % size
+        else:
+            picks = torch.randint(size, (n,), device=self._pool.device)
+        self.goals_handed_out += n
         goals = self._pool[picks]
         goals = self.clip(goals + self._noise_std * torch.randn_like(goals))
         return goals.to(device=task_goal.device, dtype=task_goal.dtype), picks.to(task_goal.device)
@@ -143,5 +161,5 @@ class PoolGoalProposer(GoalProposer):
         return torch.clamp(goals, min=self.goal_low.to(goals), max=self.goal_high.to(goals))
 
     def extra_repr(self) -> str:
-        return f"goal_dim={self.goal_dim}, noise_std={self.noise_std}, capacity={self.capacity}"
+        return f"goal_dim={self.goal_dim}, noise_std={self.noise_std}, capacity={self.capacity}, order={self.order!r}"
 
