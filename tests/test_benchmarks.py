@@ -483,3 +483,15 @@ def test_gpu_check_trains_and_finds_a_tensor_off_the_device(tmp_path):
     run = build_run(compose_config("train_dicurl", [*TINY_MAZE, f"output_dir={tmp_path / 'run'}"]))
     run.diffusion.register_buffer("stray", torch.zeros(1, device="meta"))
     assert gpu_check.misplaced(run, torch.device("cpu")) == ["proposer.diffusion.stray on meta"]
+
+
+def test_whole_runs_ratio_reads_the_last_evaluation(tmp_path):
+    import whole_runs
+
+    for name, clock in (("slow", "30.0"), ("fast", "20.0")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "metrics.csv").write_text(
+            "env_steps,success_rate,mean_final_distance,wall_clock_s\n1000,0.0,5.0,1.0\n2000,1.0,0.1," + clock + "\n")
+    result = whole_runs.main(["--pair", "r", str(tmp_path / "slow"), str(tmp_path / "fast")])
+    assert result["r"]["ratio"] == 1.5
+    assert result["r"]["runs"][str(tmp_path / "slow")] == {"ms_per_env_step": 15.0, "env_steps": 2000}

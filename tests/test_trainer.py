@@ -421,3 +421,27 @@ def test_plain_sac_is_the_papers_fig5_sac(tiny_config):
 def test_plain_sac_refuses_the_maze_recipe(tiny_config):
     with pytest.raises(ValueError, match="preset=plain_sac"):
         tiny_config("method=plain_sac")
+
+
+def test_foreach_soft_update_is_torchrls_soft_update():
+    """One fused lerp over every target tensor gives what TorchRL's per-tensor SoftUpdate gives."""
+    from torchrl.objectives import SoftUpdate
+
+    from torchrl_dicurl.envs import make_env
+    from torchrl_dicurl.trainers.builders import ForeachSoftUpdate, make_sac_loss, make_sac_networks
+
+    actor, qvalue = make_sac_networks(make_env("PointUMaze"), hidden_dim=16, num_layers=2)
+    loss, updater = make_sac_loss(actor, qvalue, tau=0.1)
+    assert isinstance(updater, ForeachSoftUpdate)
+    with torch.no_grad():
+        for p in loss.qvalue_network_params.values(True, True):
+            p.add_(torch.randn_like(p))
+    before = loss.target_qvalue_network_params.clone()
+    updater.step()
+    ours = loss.target_qvalue_network_params.clone()
+    loss.target_qvalue_network_params.update_(before)
+    SoftUpdate.step(updater)  # TorchRL's own step, one lerp_ per tensor, from the same targets
+    assert (ours != before).any()
+    torch.testing.assert_close(ours, loss.target_qvalue_network_params.clone(), rtol=0, atol=1e-6)
+    expected = before.apply(lambda t, s: t + 0.1 * (s - t), loss.qvalue_network_params.detach())
+    torch.testing.assert_close(ours, expected, rtol=0, atol=1e-6)
