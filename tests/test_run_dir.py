@@ -133,3 +133,26 @@ def test_checkpoints_land_on_the_checkpoint_period(tiny_config):
     run.trainer.train()
     assert saved[:3] == [100, 200, 300]
     assert isinstance(rotation, VerifiedCheckpointRotation)
+
+
+def test_a_table_deleted_under_a_running_logger_is_refused_not_restarted(tmp_path):
+    """Rows would be lost without a word if the logger started the file again."""
+    import shutil
+
+    from torchrl.record.loggers import CSVLogger
+
+    from torchrl_dicurl.trainers.run_dir import RunDirError
+    from torchrl_dicurl.trainers.run_logger import RunLogger
+
+    out = tmp_path / "run"
+    out.mkdir()
+    logger = RunLogger(CSVLogger("logs", log_dir=str(out)), out)
+    logger.log_rows("metrics", [{"env_steps": 1000, "success_rate": 0.0}])
+    logger.log_rows("metrics", [{"env_steps": 2000, "success_rate": 0.5}])
+    (out / "metrics.csv").unlink()
+    with pytest.raises(RunDirError, match="held 2 rows and is gone"):
+        logger.log_rows("metrics", [{"env_steps": 3000, "success_rate": 1.0}])
+    shutil.rmtree(out)
+    with pytest.raises(RunDirError):
+        logger.log_rows("metrics", [{"env_steps": 3000, "success_rate": 1.0}])
+    logger.log_rows("curriculum_goals", [])  # nothing to write, nothing refused

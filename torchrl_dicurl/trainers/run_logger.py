@@ -15,6 +15,8 @@ from typing import Any
 
 from torchrl.record.loggers import Logger, generate_exp_name, get_logger
 
+from torchrl_dicurl.trainers.run_dir import RunDirError
+
 __all__ = ["GOALS_TABLE", "METRICS_TABLE", "RunLogger", "make_logger"]
 
 METRICS_TABLE = "metrics"
@@ -49,6 +51,7 @@ class RunLogger(Logger):
     def __init__(self, backend: Logger, table_dir: str | Path) -> None:
         self.backend = backend
         self.table_dir = Path(table_dir)
+        self._rows_in_file: dict[str, int] = {}
         super().__init__(exp_name=backend.exp_name, log_dir=str(self.table_dir))
 
     def _create_experiment(self) -> Any:
@@ -74,16 +77,26 @@ class RunLogger(Logger):
         return self.table_dir / f"{table}.csv"
 
     def log_rows(self, table: str, rows: Sequence[Mapping[str, Any]]) -> None:
-        """Appends ``rows`` to ``table`` (the header comes from the first row ever written)."""
+        """Appends ``rows`` to ``table`` (the header comes from the first row ever written).
+
+        Raises:
+            RunDirError: the table's file, written before by this logger, is gone (the run's
+                folder was deleted or emptied under it: appending would leave a table that
+                silently lacks its earlier rows).
+        """
         if not rows:
             return
         path = self.table_path(table)
         new_file = not path.exists()
+        if new_file and self._rows_in_file.get(table):
+            raise RunDirError(f"{path} held {self._rows_in_file[table]} rows and is gone: the run's folder was "
+                              "changed while it trained; its tables and checkpoints can no longer be trusted")
         with path.open("a", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=list(rows[0]))
             if new_file:
                 writer.writeheader()
             writer.writerows(rows)
+        self._rows_in_file[table] = self._rows_in_file.get(table, 0) + len(rows)
 
     def truncate(self, table: str, keep: Callable[[dict[str, str]], bool]) -> None:
         """Rewrites ``table`` with only the rows ``keep`` accepts (a resumed run: the rows a
@@ -98,6 +111,7 @@ class RunLogger(Logger):
             writer = csv.DictWriter(f, fieldnames=fields)
             writer.writeheader()
             writer.writerows(rows)
+        self._rows_in_file[table] = len(rows)
 
 
 def make_logger(kind: str, output_dir: str | Path, exp_name: str | None = None) -> RunLogger:
