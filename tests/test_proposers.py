@@ -376,3 +376,40 @@ def test_cyclic_pool_order_hands_out_slots_in_turn():
     assert len(set(uniform.propose_with_ids(torch.zeros(64, 2))[1].tolist())) == 3  # not in turn
     with pytest.raises(ValueError, match="order must be one of"):
         PoolGoalProposer(2, order="random")
+
+
+def test_uniform_teacher_trains_on_feasible_goals_all_over_the_maze(tiny_config):
+    """method=uniform: every training episode's goal is a fresh free-cell goal, anywhere in the maze."""
+    from torchrl_dicurl.curriculum import UniformGoalProposer
+    from torchrl_dicurl.envs import gym_unwrapped
+    from torchrl_dicurl.trainers import build_run
+
+    run = build_run(tiny_config("method=uniform", "total_steps=300", "curriculum.residual_goals=false"))
+    assert isinstance(run.proposer, UniformGoalProposer)
+    run.trainer.train()
+    stored = run.replay_buffer.storage[: len(run.replay_buffer)]
+    goals = torch.unique(stored["desired_goal"], dim=0)
+    gym = gym_unwrapped(run.train_env)
+    assert len(goals) >= 3  # one per episode, not the task goal over and over
+    assert gym.is_feasible(goals.numpy()).all()
+    task_goal = stored["task_goal"][0]
+    assert (goals - task_goal).norm(dim=-1).max() > 2.0  # spread over the maze, not around the task goal
+
+
+def test_uniform_teacher_on_fetch_draws_from_the_goal_box(tiny_config):
+    from torchrl_dicurl.trainers import build_run
+    from torchrl_dicurl.envs import gym_unwrapped
+    from torchrl_dicurl.trainers.assemble import curriculum_goal_box
+
+    run = build_run(tiny_config("method=uniform", script="train_fetch"))
+    run.train_env.reset()
+    goals = run.proposer.propose(torch.zeros(200, 3))
+    low, high = (torch.as_tensor(b, dtype=torch.float32) for b in curriculum_goal_box(gym_unwrapped(run.train_env)))
+    assert ((goals >= low - 1e-6) & (goals <= high + 1e-6)).all()
+    assert (goals.std(0)[:2] > 0.02).all()  # x and y spread over the box
+
+def test_uniform_teacher_refuses_a_sampler_of_the_wrong_shape():
+    from torchrl_dicurl.curriculum import UniformGoalProposer
+
+    with pytest.raises(ValueError, match=r"gave \(3, 3\)"):
+        UniformGoalProposer(lambda n: torch.zeros(n, 3), goal_dim=2).propose(torch.zeros(3, 2))

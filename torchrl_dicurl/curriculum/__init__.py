@@ -14,6 +14,7 @@ from torchrl_dicurl.curriculum.teachers import (
     FinalStateGoalProposer,
     HGGGoalProposer,
     PassThroughGoalProposer,
+    UniformGoalProposer,
     PoolGoalProposer,
 )
 from torchrl_dicurl.curriculum.selection import (
@@ -43,6 +44,7 @@ __all__ = [
     "MatchingResult",
     "NETWORKX_COST_LEVELS",
     "PassThroughGoalProposer",
+    "UniformGoalProposer",
     "SelectionResult",
     "distance_cost",
     "hgg_cost",

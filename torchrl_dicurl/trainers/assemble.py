@@ -31,6 +31,7 @@ from torchrl_dicurl.curriculum import (
     GoalProposer,
     HGGGoalProposer,
     PassThroughGoalProposer,
+    UniformGoalProposer,
 )
 from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool, make_her_replay_buffer, stored_reward
 from torchrl_dicurl.envs import gym_unwrapped, make_env
@@ -207,6 +208,20 @@ def _hgg_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) 
     )
 
 
+def _uniform_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """Free maze cells (the maze's own sampler), or Fetch's goal box, from the env's RNG."""
+    gym = task.gym
+    if hasattr(gym, "sample_feasible_points"):
+        sample = gym.sample_feasible_points
+    else:
+        low, high = curriculum_goal_box(gym)
+
+        def sample(n: int) -> np.ndarray:
+            return gym.np_random.uniform(low, high, size=(n, len(low)))
+
+    return UniformGoalProposer(lambda n: torch.as_tensor(sample(n), dtype=torch.float32), task.goal_dim)
+
+
 def _task_goal_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
     return PassThroughGoalProposer()
 
@@ -215,6 +230,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "dicurl": _diffusion_teacher,
     "dicurl_st": _final_state_teacher,
     "hgg": _hgg_teacher,
+    "uniform": _uniform_teacher,
     "sac": _task_goal_teacher,
     "sac_random_start": _task_goal_teacher,
     "plain_sac": _task_goal_teacher,

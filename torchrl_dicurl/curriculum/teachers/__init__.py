@@ -5,6 +5,7 @@ from torchrl_dicurl.curriculum.teachers.dicurl import DiffusionGoalProposer, Dif
 from torchrl_dicurl.curriculum.teachers.hgg import HGGGoalProposer
 from torchrl_dicurl.curriculum.teachers.passthrough import PassThroughGoalProposer
 from torchrl_dicurl.curriculum.teachers.pool import PoolGoalProposer
+from torchrl_dicurl.curriculum.teachers.uniform import UniformGoalProposer
 
 __all__ = [
     "DiffusionGoalProposer",
@@ -13,4 +14,5 @@ __all__ = [
     "HGGGoalProposer",
     "PassThroughGoalProposer",
     "PoolGoalProposer",
+    "UniformGoalProposer",
 ]
