@@ -496,7 +496,10 @@ def _steps(value: int | None) -> str:
 
 
 PER_SEED_FIELDS = ("run", "env", "method", "seed", "steps_to_success_0.3", "steps_to_success_1.0",
-                   "final_success_rate", "env_steps", "wall_clock_s")
+                   "final_success_rate", "env_steps", "wall_clock_s", "steps_to_sustained_success_0.9",
+                   "mean_success_last_10pct", "budget_steps")
+"""``per_seed.csv``'s columns; the last three come from ``summary.json`` files written since
+sustained success was recorded (empty for older runs, which stopped at their first hit)."""
 
 
 def per_seed_rows(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[dict[str, Any]]:
