@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from torchrl_dicurl.curriculum.contract import NO_GOAL_ID, EpisodeFeedback, GoalProposer, RefreshContext
 from torchrl_dicurl.curriculum.teachers import (
+    ALPGMMGoalProposer,
     DiffusionGoalProposer,
     DiffusionTraining,
     FinalStateGoalProposer,
@@ -31,6 +32,7 @@ from torchrl_dicurl.curriculum.selection import (
 )
 
 __all__ = [
+    "ALPGMMGoalProposer",
     "NO_GOAL_ID",
     "DiffusionGoalProposer",
     "DiffusionTraining",

@@ -25,6 +25,7 @@ from torchrl.objectives import LossModule, SoftUpdate
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from torchrl_dicurl.curriculum import (
+    ALPGMMGoalProposer,
     DiffusionGoalProposer,
     DiffusionTraining,
     FinalStateGoalProposer,
@@ -222,6 +223,11 @@ def _uniform_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | No
     return UniformGoalProposer(lambda n: torch.as_tensor(sample(n), dtype=torch.float32), task.goal_dim)
 
 
+def _alp_gmm_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """ALP-GMM over the curriculum goal box, with the CURROT repository's maze settings."""
+    return ALPGMMGoalProposer(*curriculum_goal_box(task.gym))
+
+
 def _task_goal_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
     return PassThroughGoalProposer()
 
@@ -231,6 +237,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "dicurl_st": _final_state_teacher,
     "hgg": _hgg_teacher,
     "uniform": _uniform_teacher,
+    "alp_gmm": _alp_gmm_teacher,
     "sac": _task_goal_teacher,
     "sac_random_start": _task_goal_teacher,
     "plain_sac": _task_goal_teacher,

@@ -1,0 +1,109 @@
+"""The baseline teachers' update rules on synthetic feedback (BASELINES.md section 4)."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from torchrl_dicurl.curriculum import ALPGMMGoalProposer, EpisodeFeedback
+
+
+def feedback(goals: torch.Tensor, discounted_returns: torch.Tensor) -> EpisodeFeedback:
+    """Feedback of ``len(goals)`` finished episodes with the given goals and returns."""
+    n = len(goals)
+    fb = EpisodeFeedback.empty(goal_dim=goals.shape[-1], obs_dim=4)
+    return EpisodeFeedback(
+        goals=goals, goal_ids=torch.full((n,), -1), task_goals=goals, initial_achieved=goals, final_achieved=goals,
+        initial_observations=torch.zeros(n, 4), success=torch.zeros(n, dtype=torch.bool),
+        final_success=torch.zeros(n, dtype=torch.bool), returns=discounted_returns,
+        discounted_returns=discounted_returns, lengths=torch.full((n,), 10), env_ids=torch.zeros(n, dtype=torch.long),
+        batch_size=[n],
+    ) if n else fb
+
+
+def in_progress_square(goals: torch.Tensor) -> torch.Tensor:
+    """Where the synthetic learner makes progress: the square [0, 2.5]^2 of the [0, 10]^2 box."""
+    return (goals <= 2.5).all(-1)
+
+
+def drive_alp_gmm(teacher: ALPGMMGoalProposer, episodes: int, progress: bool = True) -> None:
+    """Episodes on the teacher's own goals: inside the square the return jumps between -50 and
+    0 (large absolute learning progress), elsewhere it is always -50 (none)."""
+    for i in range(episodes):
+        goal = teacher.propose(torch.zeros(1, 2))
+        inside = in_progress_square(goal) & torch.tensor([progress])
+        ret = torch.where(inside, torch.tensor(-50.0 * (i % 2)), torch.tensor(-50.0))
+        teacher.update(feedback(goal, ret))
+
+
+def test_alp_gmm_concentrates_where_progress_was_injected():
+    torch.manual_seed(0)
+    teacher = ALPGMMGoalProposer([0.0, 0.0], [10.0, 10.0], fit_every=100, uniform_prob=0.2)
+    drive_alp_gmm(teacher, 100)  # the uniform bootstrap, then the first fit
+    assert int(teacher.fits) == 1
+    drive_alp_gmm(teacher, 300)
+    share = in_progress_square(teacher.propose(torch.zeros(2000, 2))).float().mean()
+    assert share > 0.5  # uniform: 1/16 of the box; 0.2 of the draws stay uniform
+
+
+def test_alp_gmm_without_progress_stays_near_uniform():
+    """The rule's point: a learner that learns nothing anywhere gets no preferred region."""
+    torch.manual_seed(0)
+    teacher = ALPGMMGoalProposer([0.0, 0.0], [10.0, 10.0], fit_every=100)
+    drive_alp_gmm(teacher, 400, progress=False)
+    share = in_progress_square(teacher.propose(torch.zeros(2000, 2))).float().mean()
+    assert share < 0.2
+
+
+def test_alp_gmm_is_uniform_in_the_box_before_its_first_fit():
+    torch.manual_seed(0)
+    teacher = ALPGMMGoalProposer([0.0, -1.0], [10.0, 1.0], fit_every=50)
+    goals = teacher.propose(torch.zeros(4000, 2))
+    assert (goals[:, 0] >= 0).all() and (goals[:, 0] <= 10).all() and (goals[:, 1].abs() <= 1).all()
+    assert goals[:, 0].mean() == pytest.approx(5.0, abs=0.2) and goals[:, 0].std() == pytest.approx(2.89, abs=0.1)
+
+
+def test_alp_gmm_state_dict_round_trip():
+    torch.manual_seed(0)
+    teacher = ALPGMMGoalProposer([0.0, 0.0], [10.0, 10.0], fit_every=50)
+    drive_alp_gmm(teacher, 120)
+    again = ALPGMMGoalProposer([0.0, 0.0], [10.0, 10.0], fit_every=50)
+    again.load_state_dict(teacher.state_dict())
+    torch.manual_seed(3)
+    expected = teacher.propose(torch.zeros(64, 2))
+    torch.manual_seed(3)
+    torch.testing.assert_close(again.propose(torch.zeros(64, 2)), expected)
+    assert int(again.episodes) == 120 and int(again.fits) == 2
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"fit_every": 0}, "fit_every must be >= 1"), ({"max_components": 1}, "max_components must be >= 2"),
+    ({"uniform_prob": 1.5}, r"uniform_prob must be in \[0, 1\]"),
+])
+def test_alp_gmm_refuses_bad_settings(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        ALPGMMGoalProposer([0.0, 0.0], [1.0, 1.0], **kwargs)
+
+
+def test_alp_is_the_absolute_return_change_at_the_nearest_earlier_goal():
+    teacher = ALPGMMGoalProposer([0.0, 0.0], [10.0, 10.0], fit_every=1000)
+    goals = torch.tensor([[1.0, 1.0], [9.0, 9.0], [5.0, 5.0], [2.0, 2.0], [8.0, 8.0], [5.0, 6.0], [1.2, 1.0], [8.5, 9.0]])
+    returns = torch.tensor([-10.0, -40.0, -20.0, -30.0, -30.0, -30.0, -50.0, -5.0])
+    teacher.update(feedback(goals, returns))
+    alps = teacher.alps[: len(goals)]
+    assert alps[:6].tolist() == [0.0] * 6  # no ALP before 6 episodes
+    assert alps[6].item() == pytest.approx(40.0)  # nearest (1, 1): |-50 - -10|
+    assert alps[7].item() == pytest.approx(35.0)  # nearest (9, 9): |-5 - -40|, a drop counts as much as a rise
+
+
+@pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])
+def test_alp_gmm_trains_in_both_recipes(tiny_config, script):
+    """method=alp_gmm: every finished episode reaches the teacher, whose fit follows."""
+    from torchrl_dicurl.trainers import build_run
+
+    run = build_run(tiny_config("method=alp_gmm", "total_steps=300", script=script))
+    assert isinstance(run.proposer, ALPGMMGoalProposer)
+    run.proposer.fit_every = 3  # the tiny maze run finishes 3 episodes
+    run.trainer.train()
+    assert int(run.proposer.episodes) >= 2 and int(run.proposer.fits) >= 1
+    goals = run.proposer.propose(torch.zeros(100, run.proposer.goal_dim))
+    assert ((goals >= run.proposer.goal_low) & (goals <= run.proposer.goal_high)).all()
