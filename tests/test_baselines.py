@@ -4,15 +4,15 @@ from __future__ import annotations
 import pytest
 import torch
 
-from torchrl_dicurl.curriculum import ALPGMMGoalProposer, EpisodeFeedback
+from torchrl_dicurl.curriculum import ACLGoalProposer, ALPGMMGoalProposer, EpisodeFeedback
 
 
-def feedback(goals: torch.Tensor, discounted_returns: torch.Tensor) -> EpisodeFeedback:
-    """Feedback of ``len(goals)`` finished episodes with the given goals and returns."""
+def feedback(goals: torch.Tensor, discounted_returns: torch.Tensor, goal_ids: torch.Tensor | None = None) -> EpisodeFeedback:
+    """Feedback of ``len(goals)`` finished episodes with the given goals, returns and goal ids."""
     n = len(goals)
     fb = EpisodeFeedback.empty(goal_dim=goals.shape[-1], obs_dim=4)
     return EpisodeFeedback(
-        goals=goals, goal_ids=torch.full((n,), -1), task_goals=goals, initial_achieved=goals, final_achieved=goals,
+        goals=goals, goal_ids=torch.full((n,), -1) if goal_ids is None else goal_ids, task_goals=goals, initial_achieved=goals, final_achieved=goals,
         initial_observations=torch.zeros(n, 4), success=torch.zeros(n, dtype=torch.bool),
         final_success=torch.zeros(n, dtype=torch.bool), returns=discounted_returns,
         discounted_returns=discounted_returns, lengths=torch.full((n,), 10), env_ids=torch.zeros(n, dtype=torch.long),
@@ -107,3 +107,67 @@ def test_alp_gmm_trains_in_both_recipes(tiny_config, script):
     assert int(run.proposer.episodes) >= 2 and int(run.proposer.fits) >= 1
     goals = run.proposer.propose(torch.zeros(100, run.proposer.goal_dim))
     assert ((goals >= run.proposer.goal_low) & (goals <= run.proposer.goal_high)).all()
+
+
+# ---------------------------------------------------------------------------- ACL
+def drive_acl(teacher: ACLGoalProposer, episodes: int, learning_arm: int | None) -> None:
+    """Episodes on the teacher's arms: the learning arm's return jumps between -50 and 0
+    (progress), every other arm's stays at -50."""
+    for i in range(episodes):
+        goal, arm = teacher.propose_with_ids(torch.zeros(1, 2))
+        ret = torch.tensor([-50.0 * (i % 2) if int(arm) == learning_arm else -50.0])
+        teacher.update(feedback(goal, ret, arm))
+
+
+def test_acl_weights_move_to_the_arm_with_progress():
+    torch.manual_seed(0)
+    teacher = ACLGoalProposer([0.0, 0.0], [10.0, 10.0], bins=4)
+    drive_acl(teacher, 600, learning_arm=5)
+    p = teacher.arm_probabilities()
+    assert int(p.argmax()) == 5 and float(p[5]) > 0.5  # uniform: 1/16
+    goals, arms = teacher.propose_with_ids(torch.zeros(1000, 2))
+    low, high = teacher.centres[5] - teacher.half_cell, teacher.centres[5] + teacher.half_cell
+    assert ((goals >= low) & (goals <= high)).all(-1).float().mean() > 0.5
+
+
+def test_acl_without_progress_stays_uniform():
+    torch.manual_seed(0)
+    teacher = ACLGoalProposer([0.0, 0.0], [10.0, 10.0], bins=4)
+    drive_acl(teacher, 600, learning_arm=None)
+    torch.testing.assert_close(teacher.arm_probabilities(), torch.full((16,), 1 / 16))
+
+
+def test_acl_goals_lie_in_their_arms_cell_and_pinned_dimensions_stay_pinned():
+    torch.manual_seed(0)
+    teacher = ACLGoalProposer([0.0, 0.0, 0.4], [10.0, 5.0, 0.4], bins=5)
+    assert teacher.n_arms == 25  # z has zero width: one cell
+    goals, arms = teacher.propose_with_ids(torch.zeros(500, 3))
+    centres = teacher.centres[arms]
+    assert ((goals - centres).abs() <= teacher.half_cell + 1e-6).all()
+    assert (goals[:, 2] == 0.4).all()
+
+
+def test_acl_progress_is_scaled_by_the_running_range():
+    teacher = ACLGoalProposer([0.0, 0.0], [1.0, 1.0], bins=2)
+    assert teacher._progress(0, -10.0) == 0.0  # first visit: no progress, range still empty
+    assert teacher._progress(0, -30.0) == 1.0  # 20, the largest yet: the top of [-1, 1]
+    assert teacher._progress(0, -25.0) == pytest.approx(2 * 5 / 20 - 1)  # 5 in the range [0, 20]
+
+
+def test_acl_state_dict_round_trip():
+    torch.manual_seed(0)
+    teacher = ACLGoalProposer([0.0, 0.0], [10.0, 10.0], bins=4)
+    drive_acl(teacher, 100, learning_arm=3)
+    again = ACLGoalProposer([0.0, 0.0], [10.0, 10.0], bins=4)
+    again.load_state_dict(teacher.state_dict())
+    torch.testing.assert_close(again.arm_probabilities(), teacher.arm_probabilities())
+    assert int(again.updates) == 100 and bool(again.visited.any())
+
+
+def test_acl_trains_in_the_maze_recipe(tiny_config):
+    from torchrl_dicurl.trainers import build_run
+
+    run = build_run(tiny_config("method=acl", "total_steps=300"))
+    assert isinstance(run.proposer, ACLGoalProposer) and run.proposer.n_arms == 400
+    run.trainer.train()
+    assert int(run.proposer.updates) >= 2  # each finished episode reached Exp3.S with its arm

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from torchrl_dicurl.curriculum.contract import NO_GOAL_ID, EpisodeFeedback, GoalProposer, RefreshContext
 from torchrl_dicurl.curriculum.teachers import (
+    ACLGoalProposer,
     ALPGMMGoalProposer,
     DiffusionGoalProposer,
     DiffusionTraining,
@@ -32,6 +33,7 @@ from torchrl_dicurl.curriculum.selection import (
 )
 
 __all__ = [
+    "ACLGoalProposer",
     "ALPGMMGoalProposer",
     "NO_GOAL_ID",
     "DiffusionGoalProposer",

@@ -25,6 +25,7 @@ from torchrl.objectives import LossModule, SoftUpdate
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from torchrl_dicurl.curriculum import (
+    ACLGoalProposer,
     ALPGMMGoalProposer,
     DiffusionGoalProposer,
     DiffusionTraining,
@@ -228,6 +229,11 @@ def _alp_gmm_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | No
     return ALPGMMGoalProposer(*curriculum_goal_box(task.gym))
 
 
+def _acl_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """ACL over the curriculum goal box, with the CURROT repository's maze settings."""
+    return ACLGoalProposer(*curriculum_goal_box(task.gym))
+
+
 def _task_goal_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
     return PassThroughGoalProposer()
 
@@ -238,6 +244,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "hgg": _hgg_teacher,
     "uniform": _uniform_teacher,
     "alp_gmm": _alp_gmm_teacher,
+    "acl": _acl_teacher,
     "sac": _task_goal_teacher,
     "sac_random_start": _task_goal_teacher,
     "plain_sac": _task_goal_teacher,

@@ -1,6 +1,7 @@
 """One teacher a file, each on the contract of :mod:`torchrl_dicurl.curriculum.contract`."""
 from __future__ import annotations
 
+from torchrl_dicurl.curriculum.teachers.acl import ACLGoalProposer
 from torchrl_dicurl.curriculum.teachers.alp_gmm import ALPGMMGoalProposer
 from torchrl_dicurl.curriculum.teachers.dicurl import DiffusionGoalProposer, DiffusionTraining, FinalStateGoalProposer
 from torchrl_dicurl.curriculum.teachers.hgg import HGGGoalProposer
@@ -9,6 +10,7 @@ from torchrl_dicurl.curriculum.teachers.pool import PoolGoalProposer
 from torchrl_dicurl.curriculum.teachers.uniform import UniformGoalProposer
 
 __all__ = [
+    "ACLGoalProposer",
     "ALPGMMGoalProposer",
     "DiffusionGoalProposer",
     "DiffusionTraining",
