@@ -183,7 +183,8 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def pure_sac_like(run) -> PureSAC:
-    """A :class:`PureSAC` with the run's sizes, discount, target rate and input scaling."""
+    """A :class:`PureSAC` with the run's sizes, discount and target rate; its input map costs
+    what the run's input scaling costs (identity values: the timing is what matters)."""
     cfg, td = run.cfg.agent, run.train_env.reset()
     obs_dim, goal_dim = td["observation"].shape[-1], td["desired_goal"].shape[-1]
     act_dim = run.train_env.action_spec.shape[-1]

@@ -495,3 +495,16 @@ def test_whole_runs_ratio_reads_the_last_evaluation(tmp_path):
     result = whole_runs.main(["--pair", "r", str(tmp_path / "slow"), str(tmp_path / "fast")])
     assert result["r"]["ratio"] == 1.5
     assert result["r"]["runs"][str(tmp_path / "slow")] == {"ms_per_env_step": 15.0, "env_steps": 2000}
+
+
+def test_sac_update_times_both_updates(tmp_path):
+    """The update benchmark runs both updates on one batch and reports their ratio."""
+    import sac_update
+
+    out = tmp_path / "update.json"
+    result = sac_update.main(["--steps", "2", "--repeats", "1", "--output", str(out),
+                              "agent.hidden_dim=16", "agent.batch_size=16"])
+    assert json.loads(out.read_text()) == result
+    assert result["library_ms_per_update"] > 0 and result["pure_torch_ms_per_update"] > 0
+    assert result["update_ratio_vs_pure_torch"] == pytest.approx(
+        result["library_ms_per_update"] / result["pure_torch_ms_per_update"], rel=1e-2)
