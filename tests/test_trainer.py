@@ -387,7 +387,7 @@ def test_success_metrics_of_a_history():
     assert success_summary(history[:9], run_complete=True)["mean_success_last_10pct"] == 0.8
 
 
-def test_stop_margin_runs_past_the_first_hit(tiny_config):
+def test_stop_margin_runs_past_the_first_hit():
     """With a margin the run goes on after the first hit and stops at hit + margin."""
     from torchrl_dicurl.trainers.hooks import EvaluationHook
 

@@ -221,7 +221,7 @@ def _uniform_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | No
         def sample(n: int) -> np.ndarray:
             return gym.np_random.uniform(low, high, size=(n, len(low)))
 
-    return UniformGoalProposer(lambda n: torch.as_tensor(sample(n), dtype=torch.float32), task.goal_dim)
+    return UniformGoalProposer(sample, task.goal_dim)  # propose casts to the task goal's dtype
 
 
 def _alp_gmm_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -19,7 +20,7 @@ class UniformGoalProposer(GoalProposer):
     A Short Survey*, and of the CURROT repository's comparisons).
 
     Args:
-        goal_sampler: ``n -> (n, goal_dim)`` goals, uniform over the feasible goal space (the
+        goal_sampler: ``n -> (n, goal_dim)`` goals (a tensor or an array), uniform over the feasible goal space (the
             mazes: :meth:`~torchrl_dicurl.envs.PointMazeEnv.sample_feasible_points`, free
             cells only; Fetch: the goal box). Its randomness is its own (the mazes' env RNG,
             checkpointed with the run).
@@ -33,7 +34,7 @@ class UniformGoalProposer(GoalProposer):
         (torch.Size([3, 2]), True)
     """
 
-    def __init__(self, goal_sampler: Callable[[int], Tensor], goal_dim: int) -> None:
+    def __init__(self, goal_sampler: Callable[[int], Tensor | np.ndarray], goal_dim: int) -> None:
         super().__init__()
         self.goal_sampler = goal_sampler
         self.goal_dim = int(goal_dim)
