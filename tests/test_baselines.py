@@ -4,7 +4,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from torchrl_dicurl.curriculum import ACLGoalProposer, ALPGMMGoalProposer, EpisodeFeedback
+from torchrl_dicurl.curriculum import ACLGoalProposer, ALPGMMGoalProposer, CURROTGoalProposer, EpisodeFeedback
+from torchrl_dicurl.curriculum.teachers.currot import nadaraya_watson
 
 
 def feedback(goals: torch.Tensor, discounted_returns: torch.Tensor, goal_ids: torch.Tensor | None = None) -> EpisodeFeedback:
@@ -171,3 +172,116 @@ def test_acl_trains_in_the_maze_recipe(tiny_config):
     assert isinstance(run.proposer, ACLGoalProposer) and run.proposer.n_arms == 400
     run.trainer.train()
     assert int(run.proposer.updates) >= 2  # each finished episode reached Exp3.S with its arm
+
+
+# ---------------------------------------------------------------------------- CURROT
+class TargetContext:
+    """What a CURROT refresh reads: desired goals around (8, 8)."""
+
+    def desired_goals(self, n: int) -> torch.Tensor:
+        return torch.tensor([8.0, 8.0]) + 0.5 * torch.randn(n, 2)
+
+
+def start_particles(n: int = 100) -> torch.Tensor:
+    return torch.rand(n, 2) * 4 - 2  # the start cell [-2, 2]^2
+
+
+def drive_currot(teacher: CURROTGoalProposer, solvable, refreshes: int, episodes: int = 50) -> None:
+    """``episodes`` episodes on the teacher's goals (success where ``solvable``), then a refresh."""
+    for _ in range(refreshes):
+        goals = teacher.propose(torch.zeros(episodes, 2))
+        fb = feedback(goals, torch.zeros(episodes))
+        fb.success = solvable(goals)
+        teacher.update(fb)
+        teacher.refresh(TargetContext())
+
+
+def everywhere(goals: torch.Tensor) -> torch.Tensor:
+    return torch.ones(len(goals), dtype=torch.bool)
+
+
+def near_start(goals: torch.Tensor) -> torch.Tensor:
+    return goals.norm(dim=-1) < 3.0
+
+
+def test_currot_particles_reach_the_target_when_every_goal_succeeds():
+    torch.manual_seed(0)
+    teacher = CURROTGoalProposer([-2.0, -2.0], [10.0, 10.0], start_particles(), ball_samples=50)
+    drive_currot(teacher, everywhere, 12)
+    assert bool(teacher.delta_reached)
+    assert (teacher.particles.mean(0) - 8.0).abs().max() < 0.5
+    assert teacher.particles.std(0).min() > 0.2  # spread like the target (std 0.5), not collapsed
+
+
+def test_currot_particles_stop_where_performance_stops():
+    """Success only within 3 of the start: the particles advance to that edge, not past it."""
+    torch.manual_seed(0)
+    teacher = CURROTGoalProposer([-2.0, -2.0], [10.0, 10.0], start_particles(), ball_samples=50)
+    start_distance = (teacher.particles - 8.0).norm(dim=-1).mean()
+    drive_currot(teacher, near_start, 12)
+    assert (teacher.particles - 8.0).norm(dim=-1).mean() < start_distance - 1.0  # they moved toward (8, 8)
+    assert teacher.particles.norm(dim=-1).max() < 3.3  # ... only as far as success holds
+    assert near_start(teacher.propose(torch.zeros(500, 2))).float().mean() > 0.8
+
+
+def test_currot_success_buffer_waits_for_delta_then_keeps_successes():
+    teacher = CURROTGoalProposer([-2.0, -2.0], [10.0, 10.0], start_particles(10), delta=0.8)
+    goals = torch.arange(8.0)[:, None].repeat(1, 2)
+    teacher._update_success_buffer(goals, torch.tensor([1.0, 0, 0, 0, 0, 0, 1, 0]), goals)
+    assert int(teacher.success_size) == 8 and not bool(teacher.delta_reached)  # median 0: not reached
+    assert teacher.success_perf[:2].tolist() == [1.0, 1.0]  # kept best first
+    teacher._update_success_buffer(goals[:4], torch.tensor([1.0, 1, 1, 0]), goals)
+    # new episodes at or above the median (0) go in; 5 of the 10 kept are successes: median 0.5
+    assert int(teacher.success_size) == 10 and not bool(teacher.delta_reached)
+    teacher._update_success_buffer(goals[:4], torch.tensor([1.0, 1, 1, 1]), goals)
+    assert bool(teacher.delta_reached)  # 9 of 10 successes
+    teacher._update_success_buffer(goals[:3], torch.tensor([0.0, 1.0, 0.0]), goals)
+    assert int(teacher.failure_count) == 2  # failures after delta go to the ring
+    assert teacher.success_perf[: int(teacher.success_size)].min() == 1.0  # the success replaced the last failure
+
+
+def test_currot_state_dict_round_trip_keeps_pending_episodes():
+    torch.manual_seed(0)
+    teacher = CURROTGoalProposer([-2.0, -2.0], [10.0, 10.0], start_particles(), ball_samples=20)
+    drive_currot(teacher, near_start, 2)
+    teacher.update(feedback(torch.zeros(5, 2), torch.zeros(5)))
+    again = CURROTGoalProposer([-2.0, -2.0], [10.0, 10.0], start_particles(), ball_samples=20)
+    again.load_state_dict(teacher.state_dict())
+    torch.testing.assert_close(again.particles, teacher.particles)
+    assert int(again.updates) == 2 and again.ready(None) and len(again._pending[0][0]) == 5
+    torch.manual_seed(1)
+    teacher.refresh(TargetContext())
+    torch.manual_seed(1)
+    again.refresh(TargetContext())
+    torch.testing.assert_close(again.particles, teacher.particles)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"delta": 0.0}, r"delta is a success rate bound in \(0, 1\]"), ({"eps": -1.0}, "eps must be positive"),
+    ({"initial_particles": torch.zeros(5, 3)}, r"initial_particles must be \(n >= 2, 2\)"),
+])
+def test_currot_refuses_bad_settings(kwargs, message):
+    kwargs = {"initial_particles": torch.zeros(5, 2), **kwargs}
+    with pytest.raises(ValueError, match=message):
+        CURROTGoalProposer([0.0, 0.0], [1.0, 1.0], **kwargs)
+
+
+def test_nadaraya_watson_falls_back_to_the_nearest_points_far_from_data():
+    points, values = torch.tensor([[0.0, 0.0], [0.1, 0.0], [5.0, 5.0]]), torch.tensor([1.0, 1.0, 0.0])
+    predicted = nadaraya_watson(torch.tensor([[0.05, 0.0], [5.0, 5.1], [50.0, 50.0]]), points, values, 0.3)
+    assert predicted[:2].tolist() == [1.0, 0.0] and 0.0 <= float(predicted[2]) <= 1.0
+
+
+@pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])
+def test_currot_trains_in_both_recipes(tiny_config, script):
+    """method=currot: the particles start where the task is easy and are refreshed from feedback."""
+    from torchrl_dicurl.trainers import build_run
+
+    run = build_run(tiny_config("method=currot", "total_steps=300", script=script))
+    teacher = run.proposer
+    assert isinstance(teacher, CURROTGoalProposer) and teacher.n_particles == 500
+    if script == "train_dicurl":
+        assert (teacher.particles.abs() <= 2.0).all()  # the start cell
+    teacher.refresh_every = 1
+    run.trainer.train()
+    assert int(teacher.updates) >= 1 and int(teacher.success_size) >= 1

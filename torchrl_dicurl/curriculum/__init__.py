@@ -11,6 +11,7 @@ from torchrl_dicurl.curriculum.contract import NO_GOAL_ID, EpisodeFeedback, Goal
 from torchrl_dicurl.curriculum.teachers import (
     ACLGoalProposer,
     ALPGMMGoalProposer,
+    CURROTGoalProposer,
     DiffusionGoalProposer,
     DiffusionTraining,
     FinalStateGoalProposer,
@@ -35,6 +36,7 @@ from torchrl_dicurl.curriculum.selection import (
 __all__ = [
     "ACLGoalProposer",
     "ALPGMMGoalProposer",
+    "CURROTGoalProposer",
     "NO_GOAL_ID",
     "DiffusionGoalProposer",
     "DiffusionTraining",

@@ -27,6 +27,7 @@ from torchrl.trainers import Trainer, TrainerHookBase
 from torchrl_dicurl.curriculum import (
     ACLGoalProposer,
     ALPGMMGoalProposer,
+    CURROTGoalProposer,
     DiffusionGoalProposer,
     DiffusionTraining,
     FinalStateGoalProposer,
@@ -35,6 +36,7 @@ from torchrl_dicurl.curriculum import (
     PassThroughGoalProposer,
     UniformGoalProposer,
 )
+from torchrl_dicurl.curriculum.teachers.currot import CURROT_PARTICLES
 from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool, make_her_replay_buffer, stored_reward
 from torchrl_dicurl.envs import gym_unwrapped, make_env
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
@@ -234,6 +236,18 @@ def _acl_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) 
     return ACLGoalProposer(*curriculum_goal_box(task.gym))
 
 
+def _currot_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """CURROT with the CURROT repository's maze settings, its particles starting where the task
+    is easy (BASELINES.md section 3.2): uniform in a maze's start cell, or at Fetch's object starts."""
+    maze = getattr(task.gym, "maze", None)
+    if maze is not None:
+        start, half = np.asarray(maze.start), maze.cell_size / 2
+        particles = task.gym.np_random.uniform(start - half, start + half, size=(CURROT_PARTICLES, len(start)))
+    else:
+        particles = task.initial_goal_sampler(CURROT_PARTICLES)
+    return CURROTGoalProposer(*curriculum_goal_box(task.gym), torch.as_tensor(particles, dtype=torch.float32))
+
+
 def _task_goal_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
     return PassThroughGoalProposer()
 
@@ -245,6 +259,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "uniform": _uniform_teacher,
     "alp_gmm": _alp_gmm_teacher,
     "acl": _acl_teacher,
+    "currot": _currot_teacher,
     "sac": _task_goal_teacher,
     "sac_random_start": _task_goal_teacher,
     "plain_sac": _task_goal_teacher,

@@ -171,6 +171,7 @@ class CurriculumHook(TrainerHookBase):
         self.env_steps = env_steps
         if self._period is None:
             return
+        self._period.every = self.teacher.refresh_every  # read at every step: a teacher may change it
         ctx = self.context()
         if self.teacher.ready(ctx) and self._period.due(self.pool.episodes_finished):
             self.refresh(ctx)

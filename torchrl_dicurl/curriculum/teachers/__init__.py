@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from torchrl_dicurl.curriculum.teachers.acl import ACLGoalProposer
 from torchrl_dicurl.curriculum.teachers.alp_gmm import ALPGMMGoalProposer
+from torchrl_dicurl.curriculum.teachers.currot import CURROTGoalProposer
 from torchrl_dicurl.curriculum.teachers.dicurl import DiffusionGoalProposer, DiffusionTraining, FinalStateGoalProposer
 from torchrl_dicurl.curriculum.teachers.hgg import HGGGoalProposer
 from torchrl_dicurl.curriculum.teachers.passthrough import PassThroughGoalProposer
@@ -12,6 +13,7 @@ from torchrl_dicurl.curriculum.teachers.uniform import UniformGoalProposer
 __all__ = [
     "ACLGoalProposer",
     "ALPGMMGoalProposer",
+    "CURROTGoalProposer",
     "DiffusionGoalProposer",
     "DiffusionTraining",
     "FinalStateGoalProposer",
