@@ -224,7 +224,7 @@ def sweep_command(
 
     Args:
         methods: ``method`` values (:data:`~torchrl_dicurl.trainers.config.METHODS`): ``dicurl``,
-            ``dicurl_st``, the baseline teachers (``uniform``, ``alp_gmm``, ``acl``, ``currot``),
+            ``dicurl_st``, the baseline teachers (``uniform``, ``alp_gmm``, ``acl``, ``currot``, ``plr``),
             ``sac``, ``sac_random_start`` on the mazes (``plain_sac`` in a grid of its own, with the override ``preset=plain_sac``); ``ddpg_her``, ``hgg``, ``dicurl`` on the Fetch tasks.
         envs: maze names (``PointUMaze``, ...), or Fetch tasks (``FetchPush``, ...): the
             ``env=`` config group options.
@@ -652,8 +652,9 @@ def build_parser() -> argparse.ArgumentParser:
                                      "or submitit (SLURM) launcher. Every job's config is composed and checked "
                                      "first; a bad setting is refused before anything is launched.")
     run.add_argument("--methods", type=_names, default="dicurl,sac",
-                     help="comma-separated method= values: dicurl, dicurl_st, uniform, alp_gmm, acl, currot, sac, "
-                          "sac_random_start, plain_sac on the mazes; ddpg_her, hgg, dicurl on the Fetch tasks (default: %(default)s)")
+                     help="comma-separated method= values: dicurl, dicurl_st, uniform, alp_gmm, acl, currot, plr, "
+                          "sac, sac_random_start, plain_sac on the mazes; ddpg_her, hgg, dicurl on the Fetch tasks "
+                          "(default: %(default)s)")
     run.add_argument("--envs", type=_names, default="PointUMaze",
                      help="comma-separated mazes, or Fetch tasks (FetchPush,FetchPickAndPlace) (default: %(default)s)")
     run.add_argument("--seeds", type=_seeds, default="0,1,2,3,4", help="comma-separated seeds (default: %(default)s)")

@@ -4,7 +4,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from torchrl_dicurl.curriculum import ACLGoalProposer, ALPGMMGoalProposer, CURROTGoalProposer, EpisodeFeedback
+from torchrl_dicurl.curriculum import ACLGoalProposer, ALPGMMGoalProposer, CURROTGoalProposer, EpisodeFeedback, PLRGoalProposer
+from torchrl_dicurl.curriculum.teachers.plr import replay_distribution
 from torchrl_dicurl.curriculum.teachers.currot import nadaraya_watson
 
 
@@ -285,3 +286,126 @@ def test_currot_trains_in_both_recipes(tiny_config, script):
     teacher.refresh_every = 1
     run.trainer.train()
     assert int(teacher.updates) >= 1 and int(teacher.success_size) >= 1
+
+
+# ---------------------------------------------------------------------------- PLR
+def plr_feedback(goals: torch.Tensor, ids: torch.Tensor, before_success: torch.Tensor, length: int = 10,
+                 gamma: float = 0.99) -> EpisodeFeedback:
+    """Episodes of ``length`` steps whose observation is the step index (2-D), with ``-before_success``
+    as the sparse return."""
+    n = len(goals)
+    fb = feedback(goals, -(1 - gamma ** before_success) / (1 - gamma), ids)
+    fb.returns, fb.lengths = -before_success.float(), torch.full((n,), length)
+    fb.observations = torch.arange(float(length))[None, :, None].expand(n, length, 2).clone()
+    return fb
+
+
+def constant_value(teacher: PLRGoalProposer, value: float) -> None:
+    """Makes the teacher's V equal ``value`` everywhere."""
+    with torch.no_grad():
+        teacher.value[-1].weight.zero_()
+        teacher.value[-1].bias.fill_(value)
+
+
+def test_plr_replay_distribution_follows_scores_and_staleness():
+    scores, staleness = torch.tensor([0.3, 0.9, 0.1, 0.5]), torch.tensor([0.0, 1.0, 9.0, 0.0])
+    by_score = replay_distribution(scores, staleness, beta=0.15, rho=0.0)
+    assert by_score.argsort(descending=True).tolist() == [1, 3, 0, 2]
+    assert float(by_score[1] + by_score[3]) > 0.98  # beta 0.15: the top two ranks, without overflow
+    torch.testing.assert_close(replay_distribution(scores, staleness, beta=0.15, rho=1.0), staleness / 10)
+    torch.testing.assert_close(replay_distribution(scores, torch.zeros(4), 0.15, 1.0), torch.full((4,), 0.25))
+
+
+def test_plr_scores_new_goals_and_keeps_the_highest():
+    teacher = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2, buffer_size=2)
+    teacher.update(plr_feedback(torch.tensor([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]), torch.full((3,), -1),
+                                torch.tensor([10, 0, 5])))
+    assert int(teacher.size) == 2
+    constant_value(teacher, -100.0)  # the score is R + 100
+    teacher.scores.copy_(torch.tensor([1.0, 2.0]))
+    teacher.update(plr_feedback(torch.tensor([[4.0, 4.0], [5.0, 5.0]]), torch.full((2,), -1), torch.tensor([100, 3])))
+    # [4, 4]: R ~ -63.4, score ~ 36.6 replaces the lowest (1.0); [5, 5]: R ~ -2.97, score ~ 97 replaces 2.0
+    assert sorted(teacher.goals[:2, 0].tolist()) == [4.0, 5.0]
+    assert float(teacher.scores.max()) == pytest.approx(100 - (1 - 0.99**3) / 0.01, abs=1e-3)
+
+
+def test_plr_replayed_goal_scores_against_its_best_return_and_resets_its_staleness():
+    teacher = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2)
+    goals = torch.tensor([[1.0, 1.0], [2.0, 2.0]])
+    teacher.update(plr_feedback(goals, torch.full((2,), -1), torch.tensor([2, 20])))
+    constant_value(teacher, -50.0)
+    teacher.update(plr_feedback(goals[1:], torch.tensor([1]), torch.tensor([30])))  # worse than its first visit
+    best = -(1 - 0.99**20) / 0.01
+    assert float(teacher.max_returns[1]) == pytest.approx(best)
+    assert float(teacher.scores[1]) == pytest.approx(best + 50, abs=1e-4)  # R_max - V, not this episode's R
+    assert teacher.staleness.tolist()[:2] == [2.0, 0.0]
+
+
+def test_plr_a_reused_slot_counts_as_a_new_goal():
+    teacher = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2)
+    teacher.update(plr_feedback(torch.tensor([[1.0, 1.0]]), torch.tensor([-1]), torch.tensor([5])))
+    teacher.update(plr_feedback(torch.tensor([[7.0, 7.0]]), torch.tensor([0]), torch.tensor([5])))  # slot 0 is (1, 1)
+    assert int(teacher.size) == 2 and teacher.goals[1].tolist() == [7.0, 7.0]
+
+
+def test_plr_replays_buffer_goals_at_the_replay_rate():
+    torch.manual_seed(0)
+    teacher = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2)
+    goals, ids = teacher.propose_with_ids(torch.zeros(100, 2))
+    assert (ids == -1).all()  # an empty buffer: every goal is new
+    teacher.update(plr_feedback(goals[:5], ids[:5], torch.tensor([1, 2, 3, 4, 5])))
+    goals, ids = teacher.propose_with_ids(torch.zeros(4000, 2))
+    assert (ids >= 0).float().mean() == pytest.approx(0.55, abs=0.03)
+    torch.testing.assert_close(goals[ids >= 0], teacher.goals[ids[ids >= 0]])  # replayed without noise
+
+
+def test_plr_value_network_learns_the_sparse_returns_to_go():
+    """Every episode fails after 20 steps: V(s_t) should become -(1 - 0.99^(20 - t)) / 0.01."""
+    torch.manual_seed(0)
+    teacher = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2, value_every=200)
+    episodes = plr_feedback(torch.full((10, 2), 5.0), torch.full((10,), -1), torch.full((10,), 20), length=20)
+    inputs = torch.cat([episodes.observations[0], torch.full((20, 2), 5.0)], dim=-1)
+    expected = -(1 - 0.99 ** (20 - torch.arange(20.0))) / 0.01
+
+    def error() -> float:
+        with torch.no_grad():
+            return float((teacher.value(inputs).squeeze(-1) - expected).abs().mean())
+
+    before = error()
+    trainings = sum("curriculum/plr_value_loss" in teacher.update(episodes) for _ in range(15))
+    assert trainings == 15  # 200 fed-back steps each time
+    assert error() < 0.05 * before
+
+
+def test_plr_state_dict_round_trip():
+    torch.manual_seed(0)
+    teacher = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2, value_every=30)
+    for i in range(3):  # 20 steps each: a training at the second, the third's waiting
+        teacher.update(plr_feedback(torch.rand(2, 2) * 10, torch.full((2,), -1), torch.tensor([i, 10])))
+    again = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2, value_every=30)
+    again.load_state_dict(teacher.state_dict())
+    torch.testing.assert_close(again.replay_probabilities(), teacher.replay_probabilities())
+    assert len(again._waiting) == len(teacher._waiting) == 1 and again.value_optimizer.state_dict()["state"]
+    torch.manual_seed(1)
+    expected = teacher.propose_with_ids(torch.zeros(50, 2))
+    torch.manual_seed(1)
+    torch.testing.assert_close(again.propose_with_ids(torch.zeros(50, 2)), expected)
+
+
+def test_plr_refuses_feedback_without_observations():
+    teacher = PLRGoalProposer([0.0, 0.0], [1.0, 1.0], obs_dim=2)
+    with pytest.raises(ValueError, match="keep_observations=True"):
+        teacher.update(feedback(torch.zeros(1, 2), torch.zeros(1)))
+
+
+@pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])
+def test_plr_trains_in_both_recipes(tiny_config, script):
+    """method=plr: the hook asks for every step's observation; finished episodes fill the buffer."""
+    from torchrl_dicurl.trainers import build_run
+
+    run = build_run(tiny_config("method=plr", "total_steps=300", script=script))
+    assert isinstance(run.proposer, PLRGoalProposer)
+    run.proposer.value_every = 50
+    run.trainer.train()
+    assert int(run.proposer.size) >= 2
+    assert (run.proposer.scores[: int(run.proposer.size)] >= 0).all()

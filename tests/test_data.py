@@ -163,6 +163,17 @@ def test_feedback_stitches_an_episode_across_batches():
     torch.testing.assert_close(fb.initial_observations, torch.full((1, 3), 5.0))
 
 
+def test_feedback_keeps_every_steps_observation_across_batches_padded_with_zeros():
+    tracker = EpisodeFeedbackTracker(keep_observations=True)
+    assert tracker.extend(env_batch([False, False], [False, False])).observations is None  # nothing finished
+    fb = tracker.extend(env_batch([False, True, True], [False] * 3, start=2.0))
+    assert fb.lengths.tolist() == [4, 1]  # steps 0-3 (across both batches) and step 4
+    assert fb.observations.shape == (2, 4, 3)
+    torch.testing.assert_close(fb.observations[0, :, 0], torch.arange(4.0))
+    torch.testing.assert_close(fb.observations[1, :, 0], torch.tensor([4.0, 0.0, 0.0, 0.0]))
+    assert EpisodeFeedbackTracker().extend(env_batch([True], [False])).observations is None  # off by default
+
+
 def test_feedback_follows_each_env_of_a_batched_env():
     # [n_envs, T]: env 0 ends at steps 1 and 3 (success on its 2nd step), env 1 runs on
     done = [[False, True, False, True], [False, False, False, False]]

@@ -17,6 +17,7 @@ from torchrl_dicurl.curriculum.teachers import (
     FinalStateGoalProposer,
     HGGGoalProposer,
     PassThroughGoalProposer,
+    PLRGoalProposer,
     UniformGoalProposer,
     PoolGoalProposer,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "MatchingResult",
     "NETWORKX_COST_LEVELS",
     "PassThroughGoalProposer",
+    "PLRGoalProposer",
     "UniformGoalProposer",
     "SelectionResult",
     "distance_cost",

@@ -101,6 +101,7 @@ class GoalProposer(nn.Module, metaclass=abc.ABCMeta):
         refresh_every: finished episodes between two calls of :meth:`refresh`; ``None``:
             the teacher never refreshes.
         needs_values: the hook adds the agent's value estimates to the feedback.
+        needs_observations: the feedback carries every step's observation (``observations``).
 
     Examples:
         >>> import torch
@@ -117,6 +118,7 @@ class GoalProposer(nn.Module, metaclass=abc.ABCMeta):
 
     refresh_every: int | None = None
     needs_values: ClassVar[bool] = False
+    needs_observations: ClassVar[bool] = False
 
     @abc.abstractmethod
     def propose(self, task_goal: Tensor, achieved_goal: Tensor | None = None) -> Tensor:

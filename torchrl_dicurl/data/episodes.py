@@ -46,6 +46,9 @@ class EpisodeFeedback:
         env_ids: ``(n,)`` long, the batch index of the env the episode ran in.
         value_estimates: ``(n,)`` the agent's ``Q(s_0, g, pi(s_0, g))``, for teachers with
             :attr:`GoalProposer.needs_values`; else ``None``.
+        observations: ``(n, T, obs_dim)`` every step's observation, zero after the episode's
+            ``lengths[i]`` steps (``T`` the longest), for teachers with
+            :attr:`GoalProposer.needs_observations`; else ``None``.
 
     Examples:
         >>> import torch
@@ -67,6 +70,7 @@ class EpisodeFeedback:
     lengths: Tensor
     env_ids: Tensor
     value_estimates: Tensor | None = None
+    observations: Tensor | None = None
 
     @classmethod
     def empty(cls, goal_dim: int, obs_dim: int) -> EpisodeFeedback:
@@ -94,6 +98,7 @@ class EpisodeFeedbackTracker:
         gamma: discount of ``discounted_returns``.
 
     Keyword Args:
+        keep_observations: also return every step's observation (``observations``).
         goal_key, goal_id_key, task_goal_key, achieved_goal_key, observation_key,
         success_key, done_key: where the batch holds each entry (``task_goal`` and the goal
             id may be missing: the goal and ``-1`` are used).
@@ -119,6 +124,7 @@ class EpisodeFeedbackTracker:
         self,
         gamma: float = 0.99,
         *,
+        keep_observations: bool = False,
         goal_key: NestedKey = "desired_goal",
         goal_id_key: NestedKey = "curriculum_goal_id",
         task_goal_key: NestedKey = "task_goal",
@@ -130,6 +136,7 @@ class EpisodeFeedbackTracker:
         if not 0 <= gamma <= 1:
             raise ValueError(f"gamma must be in [0, 1], got {gamma}")
         self.gamma = float(gamma)
+        self.keep_observations = keep_observations
         self.goal_key, self.goal_id_key, self.task_goal_key = goal_key, goal_id_key, task_goal_key
         self.achieved_goal_key, self.observation_key = achieved_goal_key, observation_key
         self.success_key, self.done_key = success_key, done_key
@@ -169,6 +176,8 @@ class EpisodeFeedbackTracker:
                 continue
             episode = self._open.pop(env, None) or _first_step(env, column, start)
             _add_steps(episode, column, start, end)
+            if self.keep_observations:
+                episode.setdefault("observations", []).append(column["observation"][start:end])
             if column["done"][end - 1]:
                 finished.append(episode)
             else:
@@ -193,7 +202,13 @@ class EpisodeFeedbackTracker:
             final_success=torch.tensor([row["final_success"] for row in rows]),
             returns=-before_success, discounted_returns=discounted, lengths=lengths,
             env_ids=torch.tensor([row["env"] for row in rows]), batch_size=[len(rows)],
+            observations=self._observations(rows),
         )
+
+    def _observations(self, rows: list[dict[str, Any]]) -> torch.Tensor | None:
+        if not self.keep_observations:
+            return None
+        return torch.nn.utils.rnn.pad_sequence([torch.cat(row["observations"]) for row in rows], batch_first=True)
 
     def drop_open_episodes(self) -> None:
         """Forgets the episodes still running (a resumed run's collector starts new ones)."""

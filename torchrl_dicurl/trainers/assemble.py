@@ -34,6 +34,7 @@ from torchrl_dicurl.curriculum import (
     GoalProposer,
     HGGGoalProposer,
     PassThroughGoalProposer,
+    PLRGoalProposer,
     UniformGoalProposer,
 )
 from torchrl_dicurl.curriculum.teachers.currot import CURROT_PARTICLES
@@ -248,6 +249,11 @@ def _currot_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | Non
     return CURROTGoalProposer(*curriculum_goal_box(task.gym), torch.as_tensor(particles, dtype=torch.float32))
 
 
+def _plr_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """PLR over the curriculum goal box, with the CURROT repository's maze settings."""
+    return PLRGoalProposer(*curriculum_goal_box(task.gym), obs_dim=task.obs_dim, gamma=cfg.agent.gamma)
+
+
 def _task_goal_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
     return PassThroughGoalProposer()
 
@@ -260,6 +266,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "alp_gmm": _alp_gmm_teacher,
     "acl": _acl_teacher,
     "currot": _currot_teacher,
+    "plr": _plr_teacher,
     "sac": _task_goal_teacher,
     "sac_random_start": _task_goal_teacher,
     "plain_sac": _task_goal_teacher,

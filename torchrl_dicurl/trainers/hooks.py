@@ -78,7 +78,8 @@ class CurriculumHook(TrainerHookBase):
     * ``batch_process``: every collected batch goes into the trajectory pool, and the
       episodes that finished in it reach ``teacher.update`` as one
       :class:`~torchrl_dicurl.curriculum.EpisodeFeedback` (with the agent's value
-      estimates when the teacher ``needs_values``);
+      estimates when the teacher ``needs_values``, every step's observation when it
+      ``needs_observations``);
     * ``post_steps``: every ``teacher.refresh_every`` finished episodes, once
       ``teacher.ready(ctx)``, ``teacher.refresh(ctx)`` with one
       :class:`~torchrl_dicurl.curriculum.RefreshContext` (DiCuRL: Algorithm 2, lines 10-12).
@@ -129,6 +130,8 @@ class CurriculumHook(TrainerHookBase):
         self.initial_goal_sampler = initial_goal_sampler
         self.agent_loss = agent_loss
         self.feedback = feedback if feedback is not None else EpisodeFeedbackTracker()
+        if teacher.needs_observations:
+            self.feedback.keep_observations = True  # before the first batch, so every episode has them all
         self.goals_table = goals_table
         every = teacher.refresh_every
         self._period = _Periodic(every, f"{type(teacher).__name__}.refresh_every") if every is not None else None

@@ -7,6 +7,7 @@ from torchrl_dicurl.curriculum.teachers.currot import CURROTGoalProposer
 from torchrl_dicurl.curriculum.teachers.dicurl import DiffusionGoalProposer, DiffusionTraining, FinalStateGoalProposer
 from torchrl_dicurl.curriculum.teachers.hgg import HGGGoalProposer
 from torchrl_dicurl.curriculum.teachers.passthrough import PassThroughGoalProposer
+from torchrl_dicurl.curriculum.teachers.plr import PLRGoalProposer
 from torchrl_dicurl.curriculum.teachers.pool import PoolGoalProposer
 from torchrl_dicurl.curriculum.teachers.uniform import UniformGoalProposer
 
@@ -19,6 +20,7 @@ __all__ = [
     "FinalStateGoalProposer",
     "HGGGoalProposer",
     "PassThroughGoalProposer",
+    "PLRGoalProposer",
     "PoolGoalProposer",
     "UniformGoalProposer",
 ]
