@@ -89,6 +89,10 @@ def test_a_resumed_run_ends_the_cut_episode_and_restores_the_envs_generators(tin
     train_rng = gym_unwrapped(first.train_env).np_random.bit_generator.state
     assert not first.replay_buffer.storage.get(149)["next", "done"].any()
 
+    episodes_csv = Path(first.cfg.output_dir) / "curriculum_episodes.csv"
+    with episodes_csv.open("a") as f:  # what a crash after the checkpoint would leave
+        f.write("160,2,0,0,1.0,1.0\n")
+
     second = build_run(tiny_config("total_steps=300", "checkpoint_every_steps=150"))
     assert resume_if_possible(second) and second.trainer.collected_frames == 150
     assert gym_unwrapped(second.eval_env).np_random.bit_generator.state == eval_rng
@@ -101,6 +105,8 @@ def test_a_resumed_run_ends_the_cut_episode_and_restores_the_envs_generators(tin
     assert [len(ep["observation"]) for ep in pool.episodes] == [horizon, horizon]  # 0-100 and 150-250; 100-150 dropped
     stored = second.replay_buffer.storage[:300]
     assert stored["next", "done"].squeeze(-1).nonzero().squeeze(-1).tolist() == [99, 149, 249]
+    rows = list(csv.DictReader(episodes_csv.open()))  # the cut episode is not fed back, the crash's row is gone
+    assert [(r["env_steps"], r["episode"]) for r in rows] == [("100", "1"), ("250", "2")]
 
 
 def test_a_full_disk_is_reported_as_such_and_the_last_good_checkpoint_stays(tmp_path, monkeypatch):

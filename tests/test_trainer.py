@@ -368,6 +368,19 @@ def test_presets_reach_every_part_they_switch(tiny_config, preset, expected):
     assert got == expected
 
 
+@pytest.mark.parametrize("method", ["dicurl", "plr"])
+def test_the_harness_preset_keeps_the_recipe_and_sets_budget_evaluation_and_stop(method):
+    """preset=harness changes only the run's budget, evaluation and stop: every teacher keeps the
+    maze recipe's agent and curriculum settings, so teachers differ only in their goals."""
+    from torchrl_dicurl.trainers import compose_config
+
+    plain, harness = compose_config("train_dicurl", [f"method={method}"]), compose_config(
+        "train_dicurl", [f"method={method}", "preset=harness"])
+    assert (harness.agent, harness.curriculum, harness.env) == (plain.agent, plain.curriculum, plain.env)
+    assert (harness.total_steps, harness.eval_every_steps, harness.eval_episodes, harness.stop_at_success,
+            harness.stop_margin_steps) == (50000, 1000, 10, 1.0, 5000)
+
+
 def test_success_metrics_of_a_history():
     """First hit, sustained success and late success read the history as documented."""
     from torchrl_dicurl.trainers import success_summary, sustained_success_step

@@ -22,18 +22,20 @@ from torchrl_dicurl.viz import (
     check_run_dir,
     diffusion_chain,
     group_runs,
+    load_curriculum_episodes,
     load_curriculum_goals,
     load_run,
     plot_curriculum_goals,
     plot_diffusion_chain,
     plot_success_by_env,
+    plot_trained_goals,
     pool_states,
     run_maps,
     write_plots,
 )
 from torchrl_dicurl.viz.__main__ import main
 
-PER_RUN = ("curriculum", "diffusion_chain", "aim_q_maps")
+PER_RUN = ("curriculum", "trained_goals", "diffusion_chain", "aim_q_maps")
 
 
 @pytest.fixture(scope="module")
@@ -103,6 +105,15 @@ def test_curriculum_plot_has_one_point_per_csv_row(run_dir):
     assert len(rows) > 0 and len(points.get_offsets()) == len(rows)
     np.testing.assert_allclose(points.get_offsets(), [[float(r["goal_0"]), float(r["goal_1"])] for r in rows])
     np.testing.assert_allclose(points.get_array(), [float(r["env_steps"]) for r in rows])
+
+
+def test_trained_goals_plot_has_every_fed_back_episode_once(run_dir):
+    with (run_dir / "curriculum_episodes.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["episode"]) for r in rows] == list(range(1, len(rows) + 1)) and len(rows) >= 2
+    fig = plot_trained_goals("PointUMaze", load_curriculum_episodes(run_dir), moments=2)
+    offsets = np.concatenate([ax.collections[0].get_offsets() for ax in fig.axes if ax.collections])
+    np.testing.assert_allclose(offsets, [[float(r["goal_0"]), float(r["goal_1"])] for r in rows])
 
 
 def test_diffusion_chain_runs_from_noise_to_goals(run_dir):

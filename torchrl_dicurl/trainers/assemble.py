@@ -55,7 +55,7 @@ from torchrl_dicurl.trainers.builders import (
 from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, TrainConfig, portable_config
 from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EnvRandomState, EvaluationHook, NormalizerHook
 from torchrl_dicurl.trainers.run_dir import claim_output_dir
-from torchrl_dicurl.trainers.run_logger import GOALS_TABLE, METRICS_TABLE
+from torchrl_dicurl.trainers.run_logger import EPISODES_TABLE, GOALS_TABLE, METRICS_TABLE
 from torchrl_dicurl.transforms import AIMRewardTransform, CurriculumGoalTransform, ResidualGoalTransform
 from torchrl_dicurl.transforms.curriculum import sparse_goal_reward
 
@@ -478,4 +478,4 @@ def _curriculum_hook(cfg: TrainConfig, task: Task, teacher: GoalProposer, replay
                           repeat_to_capacity=c.pool_repeat_to_capacity)
     return CurriculumHook(teacher, replay_buffer, pool, task.desired_goals, initial_goal_sampler=task.initial_goal_sampler,
                           agent_loss=agent_loss, feedback=EpisodeFeedbackTracker(gamma=cfg.agent.gamma),
-                          goals_table=GOALS_TABLE)
+                          goals_table=GOALS_TABLE, episodes_table=EPISODES_TABLE)

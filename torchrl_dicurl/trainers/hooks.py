@@ -103,6 +103,9 @@ class CurriculumHook(TrainerHookBase):
             table of the trainer's :class:`~torchrl_dicurl.trainers.run_logger.RunLogger`
             (``<output_dir>/<goals_table>.csv``: ``env_steps, update, goal_0, goal_1, ...``)
             for the curriculum plots.
+        episodes_table: if given, every finished episode logs its goal, goal id and success to
+            this table (``env_steps, episode, goal_id, success, goal_0, ...``): what any teacher
+            proposed, whether or not it refreshes.
 
     Examples:
         >>> hook = CurriculumHook(teacher, rb, TrajectoryPool(700), env.sample_desired_goals)  # doctest: +SKIP
@@ -120,6 +123,7 @@ class CurriculumHook(TrainerHookBase):
         agent_loss: LossModule | None = None,
         feedback: EpisodeFeedbackTracker | None = None,
         goals_table: str | None = None,
+        episodes_table: str | None = None,
     ) -> None:
         if teacher.needs_values and agent_loss is None:
             raise ValueError(f"{type(teacher).__name__} needs value estimates: give CurriculumHook the agent_loss")
@@ -133,6 +137,8 @@ class CurriculumHook(TrainerHookBase):
         if teacher.needs_observations:
             self.feedback.keep_observations = True  # before the first batch, so every episode has them all
         self.goals_table = goals_table
+        self.episodes_table = episodes_table
+        self.episodes = 0  # finished episodes fed back
         every = teacher.refresh_every
         self._period = _Periodic(every, f"{type(teacher).__name__}.refresh_every") if every is not None else None
         self._trainer: Trainer | None = None
@@ -145,8 +151,20 @@ class CurriculumHook(TrainerHookBase):
         self.pool.extend(batch)
         feedback = self.feedback.extend(batch)
         if len(feedback):
+            self._record_episodes(feedback, batch.numel())
             self.last_metrics.update(self.teacher.update(self._with_values(feedback)))
         return batch
+
+    def _record_episodes(self, feedback: EpisodeFeedback, batch_steps: int) -> None:
+        first, self.episodes = self.episodes, self.episodes + len(feedback)
+        if self.episodes_table is None or self._trainer is None:
+            return
+        env_steps = self._trainer.collected_frames + batch_steps  # the Trainer counts the batch after this op
+        rows = [{"env_steps": env_steps, "episode": first + i + 1, "goal_id": goal_id, "success": int(success),
+                 **{f"goal_{j}": x for j, x in enumerate(goal)}}
+                for i, (goal, goal_id, success) in enumerate(zip(feedback.goals.tolist(), feedback.goal_ids.tolist(),
+                                                                 feedback.success.tolist()))]
+        self._trainer.logger.log_rows(self.episodes_table, rows)
 
     def _with_values(self, feedback: EpisodeFeedback) -> EpisodeFeedback:
         if not self.teacher.needs_values:
@@ -210,6 +228,7 @@ class CurriculumHook(TrainerHookBase):
             "feedback": self.feedback.state_dict(),
             "last": self._period.last if self._period is not None else 0,
             "updates": self.updates,
+            "episodes": self.episodes,
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
@@ -223,8 +242,11 @@ class CurriculumHook(TrainerHookBase):
         if self._period is not None:
             self._period.last = int(state_dict["last"])
         self.updates = int(state_dict["updates"])
-        if self.goals_table is not None and self._trainer is not None:
-            self._trainer.logger.truncate(self.goals_table, lambda row: int(row["update"]) <= self.updates)
+        self.episodes = int(state_dict.get("episodes", 0))  # checkpoints before the episodes table: 0
+        if self._trainer is not None:
+            for table, column, kept in ((self.goals_table, "update", self.updates), (self.episodes_table, "episode", self.episodes)):
+                if table is not None:
+                    self._trainer.logger.truncate(table, lambda row, column=column, kept=kept: int(row[column]) <= kept)
 
     def register(self, trainer: Trainer, name: str = "curriculum") -> None:
         self._trainer = trainer

@@ -17,12 +17,15 @@ from torchrl.record.loggers import Logger, generate_exp_name, get_logger
 
 from torchrl_dicurl.trainers.run_dir import RunDirError
 
-__all__ = ["GOALS_TABLE", "METRICS_TABLE", "RunLogger", "make_logger"]
+__all__ = ["EPISODES_TABLE", "GOALS_TABLE", "METRICS_TABLE", "RunLogger", "make_logger"]
 
 METRICS_TABLE = "metrics"
 """One row per evaluation (``metrics.csv``)."""
 GOALS_TABLE = "curriculum_goals"
 """The teacher's goals at each refresh (``curriculum_goals.csv``)."""
+EPISODES_TABLE = "curriculum_episodes"
+"""The goal, goal id and success of every finished training episode (``curriculum_episodes.csv``):
+what any teacher proposed, refresh or not."""
 
 
 class RunLogger(Logger):

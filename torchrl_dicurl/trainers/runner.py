@@ -21,7 +21,7 @@ from torchrl.trainers import Trainer
 from torchrl_dicurl.trainers.assemble import Run, build_run
 from torchrl_dicurl.trainers.config import TrainConfig, portable_config
 from torchrl_dicurl.trainers.run_dir import RunDirError, VerifiedCheckpointRotation
-from torchrl_dicurl.trainers.run_logger import GOALS_TABLE, METRICS_TABLE
+from torchrl_dicurl.trainers.run_logger import EPISODES_TABLE, GOALS_TABLE, METRICS_TABLE
 from torchrl_dicurl.trainers.success import success_summary
 
 logger = logging.getLogger(__name__)
@@ -116,7 +116,7 @@ def resume_if_possible(run: Run) -> bool:
 
 
 def _start_clean(run: Run) -> None:
-    for table in (METRICS_TABLE, GOALS_TABLE):
+    for table in (METRICS_TABLE, GOALS_TABLE, EPISODES_TABLE):
         run.trainer.logger.truncate(table, lambda row: False)
     Path(run.cfg.output_dir, "summary.json").unlink(missing_ok=True)
 

@@ -7,9 +7,11 @@ from __future__ import annotations
 
 from torchrl_dicurl.viz.curriculum import (
     diffusion_chain,
+    load_curriculum_episodes,
     load_curriculum_goals,
     plot_curriculum_goals,
     plot_diffusion_chain,
+    plot_trained_goals,
     pool_states,
 )
 from torchrl_dicurl.viz.curves import load_metrics, plot_success_curves, success_band
@@ -45,6 +47,7 @@ __all__ = [
     "goal_grid",
     "goal_map",
     "group_runs",
+    "load_curriculum_episodes",
     "load_curriculum_goals",
     "load_metrics",
     "load_run",
@@ -55,6 +58,7 @@ __all__ = [
     "plot_maps",
     "plot_success_by_env",
     "plot_success_curves",
+    "plot_trained_goals",
     "pool_states",
     "q_value_map",
     "rest_state",

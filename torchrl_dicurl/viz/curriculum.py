@@ -22,9 +22,11 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "diffusion_chain",
+    "load_curriculum_episodes",
     "load_curriculum_goals",
     "plot_curriculum_goals",
     "plot_diffusion_chain",
+    "plot_trained_goals",
     "pool_states",
 ]
 
@@ -64,6 +66,67 @@ def load_curriculum_goals(run_dir: str | Path) -> dict[str, np.ndarray]:
         "update": np.asarray(data["update"], dtype=float),
         "goals": np.stack([np.asarray(data[n], dtype=float) for n in goal_columns], axis=-1),
     }
+
+
+def load_curriculum_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """Reads a run's ``curriculum_episodes.csv`` (one row per finished training episode, any teacher).
+
+    Returns:
+        ``{"env_steps": (n,), "episode": (n,), "goal_id": (n,), "success": (n,), "goals": (n, goal_dim)}``.
+
+    Raises:
+        FileNotFoundError: the run wrote no such table (no teacher, or a run older than the table).
+
+    Examples:
+        >>> import tempfile, pathlib
+        >>> d = pathlib.Path(tempfile.mkdtemp())
+        >>> _ = (d / "curriculum_episodes.csv").write_text(
+        ...     "env_steps,episode,goal_id,success,goal_0,goal_1\\n100,1,-1,0,0.5,1.0\\n200,2,3,1,2.0,3.0\\n")
+        >>> data = load_curriculum_episodes(d)
+        >>> data["goals"].tolist(), data["success"].tolist()
+        ([[0.5, 1.0], [2.0, 3.0]], [0.0, 1.0])
+    """
+    path = Path(run_dir) / "curriculum_episodes.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"no curriculum_episodes.csv in {run_dir}: the run had no teacher or predates the table")
+    data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
+    goal_columns = sorted((n for n in data.dtype.names if n.startswith("goal_") and n != "goal_id"), key=lambda n: int(n[5:]))
+    columns = {name: np.asarray(data[name], dtype=float) for name in ("env_steps", "episode", "goal_id", "success")}
+    return {**columns, "goals": np.stack([np.asarray(data[n], dtype=float) for n in goal_columns], axis=-1)}
+
+
+def plot_trained_goals(maze: Any, episodes: dict[str, np.ndarray], moments: int = 3, *, title: str | None = None,
+                       point_size: float = 8.0) -> Figure:
+    """The goals a teacher's episodes trained on, one panel per stretch of training.
+
+    The episodes are cut into ``moments`` stretches of equal episode count; each panel shows
+    its goals over the maze, green where the episode reached its goal, red where it did not.
+
+    Args:
+        maze: a maze name, ``MazeSpec`` or ``PointMazeEnv``.
+        episodes: :func:`load_curriculum_episodes`'s columns.
+        moments: panels (stretches of training).
+        title: the figure's title.
+        point_size: marker size.
+
+    Examples:
+        >>> import numpy as np
+        >>> goals = np.random.default_rng(0).uniform(-2, 10, size=(30, 2))
+        >>> episodes = {"env_steps": np.arange(30.0) * 100, "success": np.arange(30) % 2, "goals": goals}
+        >>> [len(ax.collections[0].get_offsets()) for ax in plot_trained_goals("PointUMaze", episodes).axes]
+        [10, 10, 10]
+    """
+    fig, axes = plt.subplots(1, moments, figsize=(4.2 * moments, 4.0), squeeze=False, layout="constrained")
+    for ax, stretch in zip(axes.flat, np.array_split(np.arange(len(episodes["goals"])), moments)):
+        steps = episodes["env_steps"][stretch]
+        label = f"{steps.min():,.0f}-{steps.max():,.0f} steps" if len(stretch) else "no episode"
+        draw_maze(maze, ax, points=episodes["goals"][stretch], values=episodes["success"][stretch], cmap="RdYlGn",
+                  point_size=point_size, title=f"{label}: {np.mean(episodes['success'][stretch]) if len(stretch) else 0:.0%} reached")
+        for collection in ax.collections:
+            collection.set_clim(0, 1)
+    if title:
+        fig.suptitle(title)
+    return fig
 
 
 def plot_curriculum_goals(

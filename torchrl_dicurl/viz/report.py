@@ -17,9 +17,11 @@ from matplotlib.figure import Figure
 from torchrl_dicurl.envs.layouts import MAZES, get_maze
 from torchrl_dicurl.viz.curriculum import (
     diffusion_chain,
+    load_curriculum_episodes,
     load_curriculum_goals,
     plot_curriculum_goals,
     plot_diffusion_chain,
+    plot_trained_goals,
     pool_states,
 )
 from torchrl_dicurl.viz.curves import plot_success_curves
@@ -90,7 +92,9 @@ def write_plots(
 
     ``success_curves.png`` groups all runs; each run ``<name>`` (its folder name, with
     parent folders when names clash) adds ``<name>_curriculum.png`` when it has a
-    ``curriculum_goals.csv``, ``<name>_diffusion_chain.png`` (curriculum methods) and
+    ``curriculum_goals.csv``, ``<name>_trained_goals.png`` (the goals of its episodes at three
+    stretches of training, any teacher) when it has a ``curriculum_episodes.csv``,
+    ``<name>_diffusion_chain.png`` (curriculum methods) and
     ``<name>_aim_q_maps.png`` when it has a checkpoint.
 
     Args:
@@ -120,6 +124,9 @@ def write_plots(
             continue
         if (run_dir / "curriculum_goals.csv").is_file():
             written.append(_save(_curriculum_figure(run_dir, title), out / f"{name}_curriculum.png", dpi))
+        if (run_dir / "curriculum_episodes.csv").is_file():
+            fig = plot_trained_goals(summary["env"], load_curriculum_episodes(run_dir), title=f"{title}: goals trained on")
+            written.append(_save(fig, out / f"{name}_trained_goals.png", dpi))
         if latest_checkpoint(run_dir) is None:
             logger.warning("%s has no checkpoint: no diffusion chain or AIM/Q maps", run_dir)
             continue
