@@ -82,6 +82,7 @@ METHOD_LABELS = {
     "dicurl_no_aim": "DiCuRL, no AIM in Eq. 11 (xi_r=0)", "sac": "SAC + HER + AIM", "sac_random_start": "SAC + HER + AIM (random start)",
     "plain_sac": "SAC (Fig. 5: sparse reward, no HER)",
     "ddpg_her": "DDPG + HER (Fetch)", "hgg": "HGG + DDPG (Fetch)",
+    "uniform": "uniform goals (SAC + HER + AIM)", "alp_gmm": "ALP-GMM", "acl": "ACL", "currot": "CURROT", "plr": "PLR",
 }
 
 NOT_RUN = "—"
@@ -332,6 +333,84 @@ def steps_stat(summaries: Sequence[dict[str, Any]], threshold: float) -> StepsSt
     return StepsStat(len(values), reached, budget=max(int(s["env_steps"]) for s in summaries))
 
 
+def run_budget(summary: dict[str, Any]) -> int:
+    """The env steps a run was allowed (``budget_steps``; older summaries: the config's ``total_steps``)."""
+    return int(summary.get("budget_steps") or summary["config"]["total_steps"])
+
+
+def at_budget(summaries: Sequence[dict[str, Any]], key: str) -> tuple[int, float, float] | None:
+    """``(runs that reached, mean, population std)`` of ``key`` over *every* run, a run that never
+    reached counted at its budget; ``None`` when a summary does not record ``key`` (older runs).
+
+    Examples:
+        >>> runs = [{"k": 1000, "budget_steps": 5000}, {"k": None, "budget_steps": 5000}]
+        >>> at_budget(runs, "k")
+        (1, 3000, 2000.0)
+    """
+    if not summaries or any(key not in s for s in summaries):
+        return None
+    values = [s[key] if s[key] is not None else run_budget(s) for s in summaries]
+    return sum(s[key] is not None for s in summaries), statistics.mean(values), statistics.pstdev(values)
+
+
+HONEST_KEYS = {"1.0": "steps_to_success_1.0", "0.3": "steps_to_success_0.3", "sustained_0.9": "steps_to_sustained_success_0.9"}
+"""The honest table's step columns and the ``summary.json`` key each reads."""
+
+HONEST_FIELDS = ("env", "method", "runs", "budget", *(f"{c}_{part}" for c in HONEST_KEYS for part in ("reached", "mean", "std")),
+                 "final_success_mean", "last_10pct_success_mean")
+
+
+def _mean_of(summaries: Sequence[dict[str, Any]], key: str) -> float | None:
+    values = [s.get(key) for s in summaries]
+    return None if any(v is None for v in values) else statistics.mean(values)
+
+
+def honest_rows(groups: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """One row per (env, method): every run counted, a run that never reached a threshold (or
+    never held success >= 0.9 for 5 evaluations) at its budget; the final and last-10 % success."""
+    rows = []
+    for env in _ordered_envs(groups):
+        for method in _ordered_methods(groups):
+            runs = groups.get((env, method))
+            if not runs:
+                continue
+            row = {"env": env, "method": method, "runs": len(runs), "budget": max(run_budget(s) for s in runs),
+                   "final_success_mean": _mean_of(runs, "final_success_rate"),
+                   "last_10pct_success_mean": _mean_of(runs, "mean_success_last_10pct")}
+            for column, key in HONEST_KEYS.items():
+                stat = at_budget(runs, key)
+                row.update(dict(zip((f"{column}_reached", f"{column}_mean", f"{column}_std"), stat or (None,) * 3)))
+            rows.append(row)
+    return rows
+
+
+def _at_budget_text(row: dict[str, Any], column: str) -> str:
+    if row[f"{column}_mean"] is None:
+        return "not recorded"
+    return f"{row[f'{column}_mean']:,.0f} +- {row[f'{column}_std']:,.0f} ({row[f'{column}_reached']} of {row['runs']})"
+
+
+def honest_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The honest protocol's table: every run counted, with how many reached."""
+    lines = ["| env | method | runs | budget | steps to 1.0 | steps to 0.3 | sustained >= 0.9 from | final success | last 10 % success |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        success = ["—" if r[k] is None else f"{r[k]:.2f}" for k in ("final_success_mean", "last_10pct_success_mean")]
+        steps = [_at_budget_text(r, c) for c in HONEST_KEYS]
+        label = METHOD_LABELS.get(r["method"], r["method"])
+        lines.append(f"| {r['env']} | {label} (`{r['method']}`) | {r['runs']} | {r['budget']:,} | " + " | ".join(steps + success) + " |")
+    return "\n".join(lines) + "\n"
+
+
+HONEST_CAPTION = (
+    "## Every run counted (the honest protocol)\n\n"
+    "Mean +- population std over *all* runs: a run that never reached the threshold counts at its budget, "
+    "and (k of n) says how many reached. \"Sustained\": the first evaluation from which success stays >= 0.9 "
+    "for 5 evaluations (or to the end of a complete run); a run stopped before that counts at its budget. "
+    "\"not recorded\": runs older than that field. The paper's tables above drop the runs that never reach "
+    "(BASELINES.md section 2.3).\n")
+
+
 def find_runs(paths: Sequence[str | Path]) -> list[Path]:
     """Run dirs under ``paths``: each path is a run dir or a folder searched for them.
 
@@ -564,7 +643,7 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
 
     Returns:
         The files written: ``sample_efficiency.md``, ``table2_steps_to_1.0.csv``,
-        ``table4_steps_to_0.3.csv``, ``per_seed.csv`` and ``success_curves.png``.
+        ``table4_steps_to_0.3.csv``, ``honest_steps.csv``, ``per_seed.csv`` and ``success_curves.png``.
     """
     from torchrl_dicurl.viz.runs import load_summary, run_names
 
@@ -586,6 +665,9 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
         rows = paper_table_rows(groups, threshold)
         written.append(write_csv(out / f"table{number}_steps_to_{threshold}.csv", rows, PAPER_FIELDS))
         parts += [_table_caption(threshold), paper_table_markdown(rows) + _notes(threshold)]
+    honest = honest_rows(groups)
+    written.append(write_csv(out / "honest_steps.csv", honest, HONEST_FIELDS))
+    parts += [HONEST_CAPTION, honest_markdown(honest)]
     seed_rows = per_seed_rows(list(zip(run_names(run_dirs), summaries)))
     written.append(write_csv(out / "per_seed.csv", seed_rows, PER_SEED_FIELDS))
     parts += ["## Per run\n", "Wall clock is the runs' own, on the machine that trained them.\n",

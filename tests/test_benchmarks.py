@@ -412,7 +412,7 @@ def test_committed_tables_are_what_the_table_command_prints_from_the_committed_r
     """A results folder with ``runs/`` (their summaries and metrics) and ``tables/``: rerunning
     the table command on the runs gives the committed CSV tables, number for number."""
     se.write_report([results / "runs"], tmp_path, plot=False)
-    for name in ("table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv", "per_seed.csv"):
+    for name in ("table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv", "honest_steps.csv", "per_seed.csv"):
         assert (tmp_path / name).read_text() == (results / "tables" / name).read_text(), name
 
 
@@ -508,3 +508,20 @@ def test_sac_update_times_both_updates(tmp_path):
     assert result["library_ms_per_update"] > 0 and result["pure_torch_ms_per_update"] > 0
     assert result["update_ratio_vs_pure_torch"] == pytest.approx(
         result["library_ms_per_update"] / result["pure_torch_ms_per_update"], rel=1e-2)
+
+
+def test_the_two_protocols_differ_only_in_the_runs_that_never_reach():
+    """The paper's protocol drops a run that never reaches; the honest one counts it at its budget."""
+    def summary(first_hit, sustained):
+        return {"env": "PointUMaze", "method": "acl", "seed": 0, "env_steps": 8000, "budget_steps": 9000,
+                "steps_to_success_1.0": first_hit, "steps_to_success_0.3": first_hit,
+                "steps_to_sustained_success_0.9": sustained, "final_success_rate": 1.0 if first_hit else 0.0,
+                "mean_success_last_10pct": 0.5, "config": {"total_steps": 9000}}
+
+    groups = {("PointUMaze", "acl"): [summary(1000, 3000), summary(None, None)]}
+    paper = next(r for r in se.paper_table_rows(groups, 1.0) if r["method"] == "acl" and r["env"] == "PointUMaze")
+    assert (paper["mean"], paper["seeds_reached"], paper["seeds"]) == (1000, 1, 2)
+    (honest,) = se.honest_rows(groups)
+    assert (honest["1.0_mean"], honest["1.0_std"], honest["1.0_reached"]) == (5000, 4000, 1)
+    assert (honest["sustained_0.9_mean"], honest["runs"], honest["final_success_mean"]) == (6000, 2, 0.5)
+    assert "5,000 +- 4,000 (1 of 2)" in se.honest_markdown([honest])
