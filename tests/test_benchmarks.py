@@ -525,3 +525,15 @@ def test_the_two_protocols_differ_only_in_the_runs_that_never_reach():
     assert (honest["1.0_mean"], honest["1.0_std"], honest["1.0_reached"]) == (5000, 4000, 1)
     assert (honest["sustained_0.9_mean"], honest["runs"], honest["final_success_mean"]) == (6000, 2, 0.5)
     assert "5,000 +- 4,000 (1 of 2)" in se.honest_markdown([honest])
+
+
+def test_teacher_cost_times_every_kind_of_call(tmp_path, monkeypatch):
+    import teacher_cost as tc
+
+    out = tmp_path / "cost.json"
+    monkeypatch.setattr(sys, "argv", ["teacher_cost.py", "--episodes", "60", "--teachers", "currot,plr", "--output", str(out)])
+    tc.main()
+    results = json.loads(out.read_text())["results"]
+    assert set(results) == {"currot", "plr"}
+    assert results["currot"]["refresh_s_per_10k_steps"] > 0  # 60 episodes: one refresh every 50
+    assert "refresh_s_per_10k_steps" not in results["plr"] and results["plr"]["update_s_per_10k_steps"] > 0
