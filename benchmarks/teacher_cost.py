@@ -1,7 +1,7 @@
 """What each baseline teacher costs per 10,000 env steps on PointUMaze, call by call.
 
-Every teacher (``uniform``, ``alp_gmm``, ``acl``, ``currot``, ``plr``, as the maze recipe builds
-them) is driven through ``--episodes`` synthetic 100-step episodes, one at a time as the
+Every teacher (``uniform``, ``alp_gmm``, ``acl``, ``currot``, ``plr``, ``goal_gan``, as the maze
+recipe builds them; GoalGAN's pre-training at construction is not counted) is driven through ``--episodes`` synthetic 100-step episodes, one at a time as the
 single-env maze recipe feeds them: ``propose_with_ids`` at each reset, ``update`` with the
 episode's feedback, and ``refresh`` whenever ``refresh_every`` episodes have passed. An
 episode succeeds with probability 0.8 when its goal is within 4 of the start and 0.1
@@ -10,7 +10,7 @@ scaled to 100 episodes (10,000 env steps). DiCuRL's refresh (Eq. 11 steps and th
 is timed by ``curriculum_update_cost.py`` and ``selection_cost.py``.
 
 Example:
-    python benchmarks/teacher_cost.py --episodes 400 --output benchmarks/results/teacher_cost.json
+    python benchmarks/teacher_cost.py --episodes 1500 --output benchmarks/results/teacher_cost.json
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ from torchrl_dicurl.envs.point_maze import PointMazeEnv
 from torchrl_dicurl.trainers import METHOD_TEACHERS, compose_config
 from torchrl_dicurl.trainers.assemble import make_task
 
-TEACHERS = ("uniform", "alp_gmm", "acl", "currot", "plr")
+TEACHERS = ("uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan")
 HORIZON, OBS_DIM = 100, 6
 EPISODES_PER_10K_STEPS = 10_000 / HORIZON
 

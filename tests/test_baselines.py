@@ -4,7 +4,14 @@ from __future__ import annotations
 import pytest
 import torch
 
-from torchrl_dicurl.curriculum import ACLGoalProposer, ALPGMMGoalProposer, CURROTGoalProposer, EpisodeFeedback, PLRGoalProposer
+from torchrl_dicurl.curriculum import (
+    ACLGoalProposer,
+    ALPGMMGoalProposer,
+    CURROTGoalProposer,
+    EpisodeFeedback,
+    GoalGANGoalProposer,
+    PLRGoalProposer,
+)
 from torchrl_dicurl.curriculum.teachers.plr import replay_distribution
 from torchrl_dicurl.curriculum.teachers.currot import nadaraya_watson
 
@@ -409,3 +416,107 @@ def test_plr_trains_in_both_recipes(tiny_config, script):
     run.trainer.train()
     assert int(run.proposer.size) >= 2
     assert (run.proposer.scores[: int(run.proposer.size)] >= 0).all()
+
+
+# ---------------------------------------------------------------------------- GoalGAN
+def small_goal_gan(**kwargs) -> GoalGANGoalProposer:
+    return GoalGANGoalProposer([0.0, 0.0], [10.0, 10.0], **{"pool_size": 60, "update_size": 50,
+                                                           "pretrain_iterations": 50, **kwargs})
+
+
+def result(teacher: GoalGANGoalProposer, slot: int, success: bool, goal: torch.Tensor | None = None) -> EpisodeFeedback:
+    goal = teacher.pool[slot : slot + 1].clone() if goal is None else goal
+    fb = feedback(goal, torch.zeros(1), torch.tensor([slot]))
+    fb.success = torch.tensor([success])
+    return fb
+
+
+def test_goal_gan_labels_a_goal_after_its_rollouts_and_keeps_its_successes():
+    torch.manual_seed(0)
+    teacher = small_goal_gan()
+    for success in (True, False, True):
+        teacher.update(result(teacher, 0, success))
+    assert int(teacher.label_count) == 0  # 3 of 4 rollouts
+    teacher.update(result(teacher, 0, False))
+    teacher.update(result(teacher, 0, True))  # a fifth result of a labelled goal is ignored
+    assert int(teacher.label_count) == 1 and teacher.labels[0] == 1.0  # 2 of 4: GOID
+    teacher.update(result(teacher, 1, True, goal=teacher.pool[2:3].clone()))  # not slot 1's goal: ignored
+    assert int(teacher.tries[1]) == 0
+    for _ in range(4):
+        teacher.update(result(teacher, 1, True))
+    assert teacher.labels[1] == 0.0 and int(teacher.success_size) == 1  # too easy: the success buffer
+    torch.testing.assert_close(teacher.success_goals[0], teacher.pool[1])
+    teacher._pool[3] = teacher.pool[1] + 0.05  # within 0.01 of the box diagonal (0.14)
+    for _ in range(4):
+        teacher.update(result(teacher, 3, True))
+    assert int(teacher.success_size) == 1  # a near duplicate is not stored
+
+
+def test_goal_gan_is_not_trained_without_a_goid_label():
+    torch.manual_seed(0)
+    teacher = small_goal_gan(update_size=2)
+    before = [p.clone() for p in teacher.generator.parameters()]
+    old_pool = teacher.pool.clone()
+    for slot in (0, 1):
+        for _ in range(4):
+            teacher.update(result(teacher, slot, False))
+    assert int(teacher.trainings) == 0 and int(teacher.label_count) == 0
+    assert all(torch.equal(a, b) for a, b in zip(before, teacher.generator.parameters()))
+    assert not torch.equal(old_pool, teacher.pool) and int(teacher.tries.sum()) == 0  # a new pool, fresh counts
+
+
+def test_goal_gan_learns_to_generate_goals_of_intermediate_difficulty():
+    """Success 0.5 in the square [0, 2.5]^2, never elsewhere: the pool moves into the square."""
+    torch.manual_seed(0)
+    teacher = small_goal_gan(pretrain_iterations=200)
+    before = in_progress_square(teacher.pool).float().mean()
+    for _ in range(3000):  # about 4 x 50 results per training (some go to the success buffer)
+        if int(teacher.trainings) == 3:
+            break
+        goal, slot = teacher.propose_with_ids(torch.zeros(1, 2))
+        fb = feedback(goal, torch.zeros(1), slot)
+        fb.success = in_progress_square(goal) & (torch.rand(1) < 0.5)
+        teacher.update(fb)
+    assert before < 0.1 and in_progress_square(teacher.pool).float().mean() > 0.6
+
+
+def test_goal_gan_replays_success_buffer_goals_at_p_old():
+    torch.manual_seed(0)
+    teacher = small_goal_gan()
+    goals, ids = teacher.propose_with_ids(torch.zeros(500, 2))
+    assert (ids >= 0).all()  # an empty success buffer
+    teacher.success_goals[0] = torch.tensor([5.0, 5.0])
+    teacher.success_size.fill_(1)
+    goals, ids = teacher.propose_with_ids(torch.zeros(4000, 2))
+    assert (ids == -1).float().mean() == pytest.approx(0.2, abs=0.03)
+    assert (goals[ids == -1] - 5.0).std() == pytest.approx(1.0, abs=0.1)  # noise 0.1 of the width 10
+
+
+def test_goal_gan_state_dict_round_trip():
+    torch.manual_seed(0)
+    teacher = small_goal_gan(update_size=2)
+    for slot in (0, 1):
+        for success in (True, False, True, False):
+            teacher.update(result(teacher, slot, success))
+    assert int(teacher.trainings) == 1
+    again = small_goal_gan(update_size=2)
+    again.load_state_dict(teacher.state_dict())
+    torch.testing.assert_close(again.pool, teacher.pool)
+    assert again.generator_optimizer.state_dict()["state"]
+    torch.manual_seed(1)
+    expected = teacher._generate(5)
+    torch.manual_seed(1)
+    torch.testing.assert_close(again._generate(5), expected)
+
+
+@pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])
+def test_goal_gan_trains_in_both_recipes(tiny_config, script):
+    from torchrl_dicurl.trainers import build_run
+
+    run = build_run(tiny_config("method=goal_gan", "total_steps=300", script=script))
+    teacher = run.proposer
+    assert isinstance(teacher, GoalGANGoalProposer) and len(teacher.pool) == 250
+    teacher.n_rollouts = 1
+    run.trainer.train()
+    assert int(teacher.label_count) >= 2  # every finished episode's pool goal was labelled by its id
+    assert ((teacher.pool >= teacher.goal_low) & (teacher.pool <= teacher.goal_high)).all()

@@ -31,6 +31,7 @@ from torchrl_dicurl.curriculum import (
     DiffusionGoalProposer,
     DiffusionTraining,
     FinalStateGoalProposer,
+    GoalGANGoalProposer,
     GoalProposer,
     HGGGoalProposer,
     PassThroughGoalProposer,
@@ -254,6 +255,11 @@ def _plr_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) 
     return PLRGoalProposer(*curriculum_goal_box(task.gym), obs_dim=task.obs_dim, gamma=cfg.agent.gamma)
 
 
+def _goal_gan_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """GoalGAN over the curriculum goal box, with the CURROT repository's maze settings."""
+    return GoalGANGoalProposer(*curriculum_goal_box(task.gym))
+
+
 def _task_goal_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
     return PassThroughGoalProposer()
 
@@ -267,6 +273,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "acl": _acl_teacher,
     "currot": _currot_teacher,
     "plr": _plr_teacher,
+    "goal_gan": _goal_gan_teacher,
     "sac": _task_goal_teacher,
     "sac_random_start": _task_goal_teacher,
     "plain_sac": _task_goal_teacher,

@@ -5,6 +5,7 @@ from torchrl_dicurl.curriculum.teachers.acl import ACLGoalProposer
 from torchrl_dicurl.curriculum.teachers.alp_gmm import ALPGMMGoalProposer
 from torchrl_dicurl.curriculum.teachers.currot import CURROTGoalProposer
 from torchrl_dicurl.curriculum.teachers.dicurl import DiffusionGoalProposer, DiffusionTraining, FinalStateGoalProposer
+from torchrl_dicurl.curriculum.teachers.goal_gan import GoalGANGoalProposer
 from torchrl_dicurl.curriculum.teachers.hgg import HGGGoalProposer
 from torchrl_dicurl.curriculum.teachers.passthrough import PassThroughGoalProposer
 from torchrl_dicurl.curriculum.teachers.plr import PLRGoalProposer
@@ -18,6 +19,7 @@ __all__ = [
     "DiffusionGoalProposer",
     "DiffusionTraining",
     "FinalStateGoalProposer",
+    "GoalGANGoalProposer",
     "HGGGoalProposer",
     "PassThroughGoalProposer",
     "PLRGoalProposer",
