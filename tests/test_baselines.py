@@ -520,3 +520,13 @@ def test_goal_gan_trains_in_both_recipes(tiny_config, script):
     run.trainer.train()
     assert int(teacher.label_count) >= 2  # every finished episode's pool goal was labelled by its id
     assert ((teacher.pool >= teacher.goal_low) & (teacher.pool <= teacher.goal_high)).all()
+
+
+@pytest.mark.parametrize("build", [
+    lambda: ALPGMMGoalProposer(None, None), lambda: ACLGoalProposer(None, None),
+    lambda: CURROTGoalProposer(None, None, torch.zeros(5, 2)), lambda: PLRGoalProposer(None, None, obs_dim=2),
+    lambda: GoalGANGoalProposer(None, None),
+], ids=["alp_gmm", "acl", "currot", "plr", "goal_gan"])
+def test_box_teachers_refuse_to_be_built_without_a_goal_box(build):
+    with pytest.raises(ValueError, match="needs a goal box: give goal_low and goal_high"):
+        build()

@@ -19,13 +19,11 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import torch
 from torch import Tensor
 
 from torchrl_dicurl.curriculum.contract import NO_GOAL_ID, EpisodeFeedback, GoalProposer, check_task_goal
-from torchrl_dicurl.curriculum.teachers.pool import Bound
-from torchrl_dicurl.modules.diffusion import goal_bounds
+from torchrl_dicurl.curriculum.teachers.pool import Bound, required_goal_box
 
 __all__ = ["ACLGoalProposer"]
 
@@ -56,15 +54,13 @@ class ACLGoalProposer(GoalProposer):
     def __init__(self, goal_low: Bound, goal_high: Bound, *, bins: int = 20, eta: float = 0.05,
                  eps: float = 0.2) -> None:
         super().__init__()
-        if goal_low is None or goal_high is None:
-            raise ValueError("ACL needs a goal box: give goal_low and goal_high")
         if bins < 1:
             raise ValueError(f"bins must be >= 1, got {bins}")
         if eta <= 0:
             raise ValueError(f"eta must be positive, got {eta}")
         if not 0.0 <= eps <= 1.0:
             raise ValueError(f"eps must be in [0, 1], got {eps}")
-        low, high = goal_bounds(goal_low, goal_high, int(np.size(goal_high)))
+        low, high = required_goal_box("ACL", goal_low, goal_high)
         self.goal_dim, self.eta, self.eps = low.numel(), eta, eps
         per_dim = torch.where(high > low, bins, 1)
         cell = (high - low) / per_dim

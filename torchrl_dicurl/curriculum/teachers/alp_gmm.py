@@ -26,8 +26,7 @@ import torch
 from torch import Tensor
 
 from torchrl_dicurl.curriculum.contract import EpisodeFeedback, GoalProposer, check_task_goal
-from torchrl_dicurl.curriculum.teachers.pool import Bound
-from torchrl_dicurl.modules.diffusion import goal_bounds
+from torchrl_dicurl.curriculum.teachers.pool import Bound, required_goal_box
 
 logger = logging.getLogger(__name__)
 
@@ -75,9 +74,7 @@ class ALPGMMGoalProposer(GoalProposer):
         reg_covar: float = 1e-6,
     ) -> None:
         super().__init__()
-        if goal_low is None or goal_high is None:
-            raise ValueError("ALP-GMM needs a goal box: give goal_low and goal_high")
-        low, high = goal_bounds(goal_low, goal_high, int(np.size(goal_high)))
+        low, high = required_goal_box("ALP-GMM", goal_low, goal_high)
         if not bool((high > low).any()):
             raise ValueError("ALP-GMM needs a goal box with goal_high > goal_low in some dimension")
         for name, value in (("fit_every", fit_every), ("history", history), ("fit_window", fit_window)):

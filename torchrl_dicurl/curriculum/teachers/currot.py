@@ -33,14 +33,12 @@ import logging
 import math
 from typing import Any
 
-import numpy as np
 import torch
 from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
 from torchrl_dicurl.curriculum.contract import EpisodeFeedback, GoalProposer, RefreshContext, check_task_goal
-from torchrl_dicurl.curriculum.teachers.pool import Bound
-from torchrl_dicurl.modules.diffusion import goal_bounds
+from torchrl_dicurl.curriculum.teachers.pool import Bound, required_goal_box
 
 logger = logging.getLogger(__name__)
 
@@ -150,9 +148,7 @@ class CURROTGoalProposer(GoalProposer):
         projections: int = 100,
     ) -> None:
         super().__init__()
-        if goal_low is None or goal_high is None:
-            raise ValueError("CURROT needs a goal box: give goal_low and goal_high")
-        low, high = goal_bounds(goal_low, goal_high, int(np.size(goal_high)))
+        low, high = required_goal_box("CURROT", goal_low, goal_high)
         particles = torch.as_tensor(initial_particles, dtype=torch.float32)
         if particles.ndim != 2 or particles.shape[-1] != low.numel() or len(particles) < 2:
             raise ValueError(f"initial_particles must be (n >= 2, {low.numel()}), got {tuple(particles.shape)}")

@@ -29,12 +29,11 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-import numpy as np
 import torch
 from torch import Tensor, nn
 
 from torchrl_dicurl.curriculum.contract import NO_GOAL_ID, EpisodeFeedback, check_task_goal
-from torchrl_dicurl.curriculum.teachers.pool import Bound, PoolGoalProposer
+from torchrl_dicurl.curriculum.teachers.pool import Bound, PoolGoalProposer, required_goal_box
 
 logger = logging.getLogger(__name__)
 
@@ -102,10 +101,9 @@ class GoalGANGoalProposer(PoolGoalProposer):
         batch_size: int = 64,
         success_capacity: int = 10_000,
     ) -> None:
-        if goal_low is None or goal_high is None:
-            raise ValueError("GoalGAN needs a goal box: give goal_low and goal_high")
-        d = int(np.size(goal_high))
-        super().__init__(d, goal_low=goal_low, goal_high=goal_high, noise_std=0.0, capacity=pool_size)
+        low, high = required_goal_box("GoalGAN", goal_low, goal_high)
+        d = low.numel()
+        super().__init__(d, goal_low=low, goal_high=high, noise_std=0.0, capacity=pool_size)
         if not 0.0 <= p_old <= 1.0:
             raise ValueError(f"p_old must be in [0, 1], got {p_old}")
         if not 0.0 <= goid[0] <= goid[1] <= 1.0:

@@ -29,13 +29,11 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-import numpy as np
 import torch
 from torch import Tensor, nn
 
 from torchrl_dicurl.curriculum.contract import NO_GOAL_ID, EpisodeFeedback, GoalProposer, check_task_goal
-from torchrl_dicurl.curriculum.teachers.pool import Bound
-from torchrl_dicurl.modules.diffusion import goal_bounds
+from torchrl_dicurl.curriculum.teachers.pool import Bound, required_goal_box
 
 logger = logging.getLogger(__name__)
 
@@ -110,8 +108,6 @@ class PLRGoalProposer(GoalProposer):
         hidden_dim: int = 128,
     ) -> None:
         super().__init__()
-        if goal_low is None or goal_high is None:
-            raise ValueError("PLR needs a goal box: give goal_low and goal_high")
         for name, value in (("replay_rate", replay_rate), ("rho", rho), ("gamma", gamma)):
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {value}")
@@ -119,7 +115,7 @@ class PLRGoalProposer(GoalProposer):
                             ("value_every", value_every), ("hidden_dim", hidden_dim)):
             if value <= 0:
                 raise ValueError(f"{name} must be positive, got {value}")
-        low, high = goal_bounds(goal_low, goal_high, int(np.size(goal_high)))
+        low, high = required_goal_box("PLR", goal_low, goal_high)
         d = low.numel()
         self.goal_dim, self.gamma, self.replay_rate, self.beta, self.rho = d, gamma, replay_rate, beta, rho
         self.value_every = value_every

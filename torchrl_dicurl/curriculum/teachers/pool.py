@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -21,9 +22,21 @@ from torchrl_dicurl.modules.diffusion import goal_bounds
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["POOL_ORDERS", "Bound", "PoolGoalProposer"]
+__all__ = ["POOL_ORDERS", "Bound", "PoolGoalProposer", "required_goal_box"]
 
 Bound = float | Sequence[float] | Tensor | None
+
+
+def required_goal_box(teacher: str, goal_low: Bound, goal_high: Bound) -> tuple[Tensor, Tensor]:
+    """The ``(d,)`` float bounds of a teacher that samples from the goal box; both are required.
+
+    Examples:
+        >>> required_goal_box("ACL", 0.0, [1.0, 2.0])
+        (tensor([0., 0.]), tensor([1., 2.]))
+    """
+    if goal_low is None or goal_high is None:
+        raise ValueError(f"{teacher} needs a goal box: give goal_low and goal_high")
+    return goal_bounds(goal_low, goal_high, int(np.size(goal_high)))
 
 
 POOL_ORDERS = ("uniform", "cyclic")
