@@ -53,7 +53,7 @@ from torchrl_dicurl.trainers.builders import (
     make_sac_networks,
     make_trainer,
 )
-from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, TrainConfig, portable_config
+from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, TASK_GOAL_METHODS, TrainConfig, portable_config
 from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EnvRandomState, EvaluationHook, NormalizerHook
 from torchrl_dicurl.trainers.run_dir import claim_output_dir
 from torchrl_dicurl.trainers.run_logger import EPISODES_TABLE, GOALS_TABLE, METRICS_TABLE
@@ -274,10 +274,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "currot": _currot_teacher,
     "plr": _plr_teacher,
     "goal_gan": _goal_gan_teacher,
-    "sac": _task_goal_teacher,
-    "sac_random_start": _task_goal_teacher,
-    "plain_sac": _task_goal_teacher,
-    "ddpg_her": _task_goal_teacher,
+    **{method: _task_goal_teacher for method in TASK_GOAL_METHODS},
 }
 """``method`` -> the builder of its teacher; a new teacher is one entry here."""
 

@@ -26,7 +26,10 @@ from torchrl_dicurl.modules.diffusion import REVERSE_VARIANCES
 from torchrl_dicurl.objectives.aim import AIM_FITS, AIM_SCALES
 from torchrl_dicurl.objectives.common import Q_REDUCTIONS
 
-METHODS = ("dicurl", "dicurl_st", "hgg", "uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan", "sac", "sac_random_start", "plain_sac", "ddpg_her")
+TASK_GOAL_METHODS = ("sac", "sac_random_start", "plain_sac", "ddpg_her")
+"""The methods without a curriculum: every episode trains on the task's own goal."""
+
+METHODS = ("dicurl", "dicurl_st", "hgg", "uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan", *TASK_GOAL_METHODS)
 """Training variants, each a teacher (see :data:`~torchrl_dicurl.trainers.assemble.METHOD_TEACHERS`):
 DiCuRL, its s_T strategy (Supp. B), HGG (Fetch), uniform goals over the feasible goal space
 (``uniform``, the floor a curriculum must beat), ALP-GMM (``alp_gmm``, Portelas et al. 2019, with
@@ -276,7 +279,7 @@ class TrainConfig:
     @property
     def uses_curriculum(self) -> bool:
         """Whether a teacher other than the task goal rewrites the training goals."""
-        return self.method in ("dicurl", "dicurl_st", "hgg", "uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan")
+        return self.method not in TASK_GOAL_METHODS
 
     @property
     def uses_diffusion(self) -> bool:
