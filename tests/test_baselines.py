@@ -11,7 +11,9 @@ from torchrl_dicurl.curriculum import (
     EpisodeFeedback,
     GoalGANGoalProposer,
     PLRGoalProposer,
+    VDSGoalProposer,
 )
+from torchrl_dicurl.curriculum.teachers.vds import EnsembleQ
 from torchrl_dicurl.curriculum.teachers.plr import replay_distribution
 from torchrl_dicurl.curriculum.teachers.currot import nadaraya_watson
 
@@ -525,8 +527,76 @@ def test_goal_gan_trains_in_both_recipes(tiny_config, script):
 @pytest.mark.parametrize("build", [
     lambda: ALPGMMGoalProposer(None, None), lambda: ACLGoalProposer(None, None),
     lambda: CURROTGoalProposer(None, None, torch.zeros(5, 2)), lambda: PLRGoalProposer(None, None, obs_dim=2),
-    lambda: GoalGANGoalProposer(None, None),
-], ids=["alp_gmm", "acl", "currot", "plr", "goal_gan"])
+    lambda: GoalGANGoalProposer(None, None), lambda: VDSGoalProposer(None, None, obs_dim=2, action_dim=2),
+], ids=["alp_gmm", "acl", "currot", "plr", "goal_gan", "vds"])
 def test_box_teachers_refuse_to_be_built_without_a_goal_box(build):
     with pytest.raises(ValueError, match="needs a goal box: give goal_low and goal_high"):
         build()
+
+
+# ---------------------------------------------------------------------------- VDS
+def test_vds_draws_candidates_in_proportion_to_their_disagreement():
+    torch.manual_seed(0)
+    teacher = VDSGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=6, action_dim=2, candidates=4)
+    goals = teacher.propose(torch.zeros(2000, 2))
+    assert goals.min() >= 0 and goals.max() <= 10 and goals.std(0).min() > 2.5  # uniform before a refresh
+    teacher.candidates.copy_(torch.tensor([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0], [4.0, 4.0]]))
+    teacher.weights.copy_(torch.tensor([0.0, 3.0, 1.0, 0.0]))
+    teacher.refreshes.fill_(1)
+    picked = teacher.propose(torch.zeros(4000, 2))[:, 0]
+    assert set(picked.tolist()) == {2.0, 3.0} and (picked == 2.0).float().mean() == pytest.approx(0.75, abs=0.03)
+    teacher.weights.zero_()  # no disagreement anywhere: uniform over the candidates
+    assert len(set(teacher.propose(torch.zeros(500, 2))[:, 0].tolist())) == 4
+
+
+def test_vds_ensemble_members_are_independent_networks():
+    ensemble = EnsembleQ(3, 4)
+    x = torch.randn(3, 10, 4)
+    out = ensemble(x)
+    with torch.no_grad():
+        ensemble.weights[0][1].zero_()  # change member 1 only
+    again = ensemble(x)
+    torch.testing.assert_close(again[[0, 2]], out[[0, 2]])
+    assert not torch.allclose(again[1], out[1])
+
+
+def test_vds_learns_td_values_and_scores_candidates_in_the_maze_recipe(tiny_config):
+    """method=vds: refreshes train the ensemble on the stored transitions (its TD loss falls),
+    then score the candidates by disagreement at pooled start states."""
+    from torchrl_dicurl.trainers import build_run
+
+    torch.manual_seed(0)
+    run = build_run(tiny_config("method=vds", "total_steps=300"))
+    teacher = run.proposer
+    assert isinstance(teacher, VDSGoalProposer) and teacher.refresh_every == 100
+    run.trainer.train()
+    teacher.epochs, teacher.batches, teacher.batch_size = 1, 25, 64
+    teacher.gamma = 0.0  # the TD target is then the stored reward itself: a regression that must fit
+    ctx = run.trainer._modules["curriculum"].context()
+    assert teacher.ready(ctx)
+    losses = [teacher.refresh(ctx)["curriculum/vds_ensemble_loss"] for _ in range(4)]
+    assert losses[-1] < 0.2 * losses[0]
+    assert int(teacher.refreshes) == 4 and (teacher.weights >= 0).all() and float(teacher.weights.sum()) > 0
+    again = VDSGoalProposer(teacher.goal_low, teacher.goal_high, obs_dim=6, action_dim=2, candidates=len(teacher.candidates))
+    again.load_state_dict(teacher.state_dict())
+    obs, goal, action = torch.zeros(3, 6), torch.ones(3, 2), torch.zeros(3, 2)
+    torch.testing.assert_close(again.q_values(obs, goal, action), teacher.q_values(obs, goal, action))
+    assert again.optimizer.state_dict()["state"]
+
+
+def test_vds_refuses_an_ensemble_of_one():
+    with pytest.raises(ValueError, match="members must be >= 2"):
+        VDSGoalProposer([0.0, 0.0], [1.0, 1.0], obs_dim=2, action_dim=2, members=1)
+
+
+def test_vds_refreshes_in_the_fetch_recipe_with_ddpgs_actor(tiny_config):
+    from torchrl_dicurl.trainers import build_run
+
+    run = build_run(tiny_config("method=vds", "total_steps=300", script="train_fetch"))
+    teacher = run.proposer
+    run.trainer.train()
+    teacher.epochs, teacher.batches, teacher.batch_size = 1, 2, 32
+    teacher.refresh(run.trainer._modules["curriculum"].context())
+    goals = teacher.propose(torch.zeros(50, 3))
+    assert int(teacher.refreshes) == 1 and ((goals >= teacher.goal_low) & (goals <= teacher.goal_high)).all()
+    assert (goals[:, 2] == teacher.goal_low[2]).all()  # FetchPush: z pinned to the table

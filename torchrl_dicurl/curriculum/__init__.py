@@ -20,6 +20,7 @@ from torchrl_dicurl.curriculum.teachers import (
     PassThroughGoalProposer,
     PLRGoalProposer,
     UniformGoalProposer,
+    VDSGoalProposer,
     PoolGoalProposer,
 )
 from torchrl_dicurl.curriculum.selection import (
@@ -55,6 +56,7 @@ __all__ = [
     "PassThroughGoalProposer",
     "PLRGoalProposer",
     "UniformGoalProposer",
+    "VDSGoalProposer",
     "SelectionResult",
     "distance_cost",
     "hgg_cost",

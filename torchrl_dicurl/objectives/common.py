@@ -141,17 +141,37 @@ def agent_q_value(
                 td.set(key, context.get(key))
     td.set(observation_key, state)
     td.set(goal_key, goal)
-    exploration = ExplorationType.RANDOM if random_action else ExplorationType.DETERMINISTIC
-    with set_exploration_type(exploration), agent_loss.actor_network_params.detach().to_module(
-        agent_loss.actor_network
-    ):
-        td = agent_loss.actor_network(td)
+    td = _act(agent_loss, td, random_action)
     values = []
     for params in critic_params:
         with params.to_module(critic):
             td_q = critic(td.select(*critic.in_keys))
         values.append(td_q.get(agent_loss.tensor_keys.state_action_value))
     return Q_REDUCTIONS[reduction](torch.stack(values))
+
+
+def agent_action(agent_loss: LossModule, state: Tensor, goal: Tensor, *, random_action: bool = False,
+                 observation_key: NestedKey = "observation", goal_key: NestedKey = "desired_goal") -> Tensor:
+    """``pi(s, g)``, ``(*B, action_dim)``: the agent's action (deterministic unless
+    ``random_action``) with the actor's parameters detached.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_env
+        >>> from torchrl_dicurl.trainers.builders import make_ddpg_loss, make_ddpg_networks
+        >>> loss, _ = make_ddpg_loss(*make_ddpg_networks(make_env("FetchPush"), hidden_dim=16))
+        >>> agent_action(loss, torch.zeros(7, 25), torch.zeros(7, 3)).shape
+        torch.Size([7, 4])
+    """
+    td = TensorDict({observation_key: state, goal_key: goal}, batch_size=state.shape[:-1], device=state.device)
+    return _act(agent_loss, td, random_action).get(getattr(agent_loss.tensor_keys, "action", "action"))
+
+
+def _act(agent_loss: LossModule, td: TensorDictBase, random_action: bool) -> TensorDictBase:
+    exploration = ExplorationType.RANDOM if random_action else ExplorationType.DETERMINISTIC
+    with set_exploration_type(exploration), agent_loss.actor_network_params.detach().to_module(
+        agent_loss.actor_network
+    ):
+        return agent_loss.actor_network(td)
 
 
 def _critics(agent_loss: LossModule) -> tuple[TensorDictModuleBase, list[TensorDictBase]]:

@@ -37,6 +37,7 @@ from torchrl_dicurl.curriculum import (
     PassThroughGoalProposer,
     PLRGoalProposer,
     UniformGoalProposer,
+    VDSGoalProposer,
 )
 from torchrl_dicurl.curriculum.teachers.currot import CURROT_PARTICLES
 from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool, make_her_replay_buffer, stored_reward
@@ -260,6 +261,13 @@ def _goal_gan_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | N
     return GoalGANGoalProposer(*curriculum_goal_box(task.gym))
 
 
+def _vds_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """VDS over the curriculum goal box, with the CURROT repository's maze settings."""
+    action_dim = task.env.action_spec.shape[-1]
+    return VDSGoalProposer(*curriculum_goal_box(task.gym), obs_dim=task.obs_dim, action_dim=action_dim,
+                           gamma=cfg.agent.gamma)
+
+
 def _task_goal_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
     return PassThroughGoalProposer()
 
@@ -274,6 +282,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "currot": _currot_teacher,
     "plr": _plr_teacher,
     "goal_gan": _goal_gan_teacher,
+    "vds": _vds_teacher,
     **{method: _task_goal_teacher for method in TASK_GOAL_METHODS},
 }
 """``method`` -> the builder of its teacher; a new teacher is one entry here."""

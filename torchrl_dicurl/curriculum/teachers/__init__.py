@@ -11,6 +11,7 @@ from torchrl_dicurl.curriculum.teachers.passthrough import PassThroughGoalPropos
 from torchrl_dicurl.curriculum.teachers.plr import PLRGoalProposer
 from torchrl_dicurl.curriculum.teachers.pool import PoolGoalProposer
 from torchrl_dicurl.curriculum.teachers.uniform import UniformGoalProposer
+from torchrl_dicurl.curriculum.teachers.vds import VDSGoalProposer
 
 __all__ = [
     "ACLGoalProposer",
@@ -25,4 +26,5 @@ __all__ = [
     "PLRGoalProposer",
     "PoolGoalProposer",
     "UniformGoalProposer",
+    "VDSGoalProposer",
 ]

@@ -13,7 +13,6 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 
-import numpy as np
 import torch
 from torch import Tensor
 
@@ -36,7 +35,7 @@ def required_goal_box(teacher: str, goal_low: Bound, goal_high: Bound) -> tuple[
     """
     if goal_low is None or goal_high is None:
         raise ValueError(f"{teacher} needs a goal box: give goal_low and goal_high")
-    return goal_bounds(goal_low, goal_high, int(np.size(goal_high)))
+    return goal_bounds(goal_low, goal_high, torch.as_tensor(goal_high).numel())  # a float, sequence, array or tensor
 
 
 POOL_ORDERS = ("uniform", "cyclic")
