@@ -33,7 +33,7 @@ import torch
 from torch import Tensor, nn
 
 from torchrl_dicurl.curriculum.contract import NO_GOAL_ID, EpisodeFeedback, GoalProposer, check_task_goal
-from torchrl_dicurl.curriculum.teachers.pool import Bound, required_goal_box
+from torchrl_dicurl.curriculum.teachers.pool import Bound, required_goal_box, uniform_in_box
 
 logger = logging.getLogger(__name__)
 
@@ -150,7 +150,7 @@ class PLRGoalProposer(GoalProposer):
         """A replayed buffer goal (its slot the id) with probability ``replay_rate``, else a new one."""
         check_task_goal(task_goal, self.goal_dim)
         n, device = task_goal.shape[0], self.goals.device
-        goals = self.goal_low + torch.rand(n, self.goal_dim, device=device) * (self.goal_high - self.goal_low)
+        goals = uniform_in_box(n, self.goal_low, self.goal_high)
         ids = torch.full((n,), NO_GOAL_ID, dtype=torch.long, device=device)
         if int(self.size) > 0:
             replay = torch.rand(n, device=device) < self.replay_rate

@@ -21,7 +21,7 @@ from torchrl_dicurl.modules.diffusion import goal_bounds
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["POOL_ORDERS", "Bound", "PoolGoalProposer", "required_goal_box"]
+__all__ = ["POOL_ORDERS", "Bound", "PoolGoalProposer", "required_goal_box", "uniform_in_box"]
 
 Bound = float | Sequence[float] | Tensor | None
 
@@ -36,6 +36,16 @@ def required_goal_box(teacher: str, goal_low: Bound, goal_high: Bound) -> tuple[
     if goal_low is None or goal_high is None:
         raise ValueError(f"{teacher} needs a goal box: give goal_low and goal_high")
     return goal_bounds(goal_low, goal_high, torch.as_tensor(goal_high).numel())  # a float, sequence, array or tensor
+
+
+def uniform_in_box(n: int, low: Tensor, high: Tensor) -> Tensor:
+    """``(n, d)`` goals uniform in the box ``[low, high]`` (walls included), from torch's global RNG.
+
+    Examples:
+        >>> uniform_in_box(2, torch.zeros(3), torch.tensor([1.0, 1.0, 0.0]))[:, 2].tolist()  # a pinned dimension
+        [0.0, 0.0]
+    """
+    return low + torch.rand(n, low.numel(), device=low.device) * (high - low)
 
 
 POOL_ORDERS = ("uniform", "cyclic")

@@ -28,7 +28,7 @@ import torch
 from torch import Tensor, nn
 
 from torchrl_dicurl.curriculum.contract import GoalProposer, RefreshContext, check_task_goal
-from torchrl_dicurl.curriculum.teachers.pool import Bound, required_goal_box
+from torchrl_dicurl.curriculum.teachers.pool import Bound, required_goal_box, uniform_in_box
 from torchrl_dicurl.objectives.common import agent_action
 
 logger = logging.getLogger(__name__)
@@ -140,7 +140,7 @@ class VDSGoalProposer(GoalProposer):
         check_task_goal(task_goal, self.goal_dim)
         n = task_goal.shape[0]
         if int(self.refreshes) == 0:
-            goals = self.goal_low + torch.rand(n, self.goal_dim, device=self.goal_low.device) * (self.goal_high - self.goal_low)
+            goals = uniform_in_box(n, self.goal_low, self.goal_high)
         else:
             weights = self.weights if float(self.weights.sum()) > 0 else torch.ones_like(self.weights)
             goals = self.candidates[torch.multinomial(weights, n, replacement=True)]
@@ -203,7 +203,7 @@ class VDSGoalProposer(GoalProposer):
     def _score(self, ctx: RefreshContext) -> Tensor:
         n = len(self.candidates)
         device = self.candidates.device
-        goals = self.goal_low + torch.rand(n, self.goal_dim, device=device) * (self.goal_high - self.goal_low)
+        goals = uniform_in_box(n, self.goal_low, self.goal_high)
         episodes = list(ctx.pool.episodes)
         starts = torch.stack([episodes[int(i)]["observation"][0] for i in torch.randint(len(episodes), (n,))]).to(device)
         with torch.no_grad():
