@@ -335,8 +335,10 @@ def steps_stat(summaries: Sequence[dict[str, Any]], threshold: float) -> StepsSt
 
 
 def run_budget(summary: dict[str, Any]) -> int:
-    """The env steps a run was allowed (``budget_steps``; older summaries: the config's ``total_steps``)."""
-    return int(summary.get("budget_steps") or summary["config"]["total_steps"])
+    """The env steps a run was allowed (``budget_steps``; older summaries: the config's
+    ``total_steps``, or the steps it ran when its config does not say)."""
+    budget = summary.get("budget_steps") or summary.get("config", {}).get("total_steps")
+    return int(budget if budget is not None else summary["env_steps"])
 
 
 def at_budget(summaries: Sequence[dict[str, Any]], key: str) -> tuple[int, float, float] | None:
