@@ -279,7 +279,8 @@ def test_currot_refuses_bad_settings(kwargs, message):
 def test_nadaraya_watson_falls_back_to_the_nearest_points_far_from_data():
     points, values = torch.tensor([[0.0, 0.0], [0.1, 0.0], [5.0, 5.0]]), torch.tensor([1.0, 1.0, 0.0])
     predicted = nadaraya_watson(torch.tensor([[0.05, 0.0], [5.0, 5.1], [50.0, 50.0]]), points, values, 0.3)
-    assert predicted[:2].tolist() == [1.0, 0.0] and 0.0 <= float(predicted[2]) <= 1.0
+    assert predicted[:2].tolist() == [1.0, 0.0]
+    assert float(predicted[2]) == pytest.approx(2 / 3)  # the kernel vanishes: the plain mean of the nearest
 
 
 @pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])

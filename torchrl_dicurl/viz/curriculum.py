@@ -59,13 +59,7 @@ def load_curriculum_goals(run_dir: str | Path) -> dict[str, np.ndarray]:
     path = Path(run_dir) / "curriculum_goals.csv"
     if not path.is_file():
         raise FileNotFoundError(f"no curriculum_goals.csv in {run_dir}: only dicurl / dicurl_st runs write one")
-    data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
-    goal_columns = sorted((n for n in data.dtype.names if n.startswith("goal_")), key=lambda n: int(n[5:]))
-    return {
-        "env_steps": np.asarray(data["env_steps"], dtype=float),
-        "update": np.asarray(data["update"], dtype=float),
-        "goals": np.stack([np.asarray(data[n], dtype=float) for n in goal_columns], axis=-1),
-    }
+    return _goal_table(path, ("env_steps", "update"))
 
 
 def load_curriculum_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
@@ -89,10 +83,15 @@ def load_curriculum_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
     path = Path(run_dir) / "curriculum_episodes.csv"
     if not path.is_file():
         raise FileNotFoundError(f"no curriculum_episodes.csv in {run_dir}: the run had no teacher or predates the table")
+    return _goal_table(path, ("env_steps", "episode", "goal_id", "success"))
+
+
+def _goal_table(path: Path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """``columns`` of a run's goal table as floats, and its ``goal_0, goal_1, ...`` as ``goals``."""
     data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
-    goal_columns = sorted((n for n in data.dtype.names if n.startswith("goal_") and n != "goal_id"), key=lambda n: int(n[5:]))
-    columns = {name: np.asarray(data[name], dtype=float) for name in ("env_steps", "episode", "goal_id", "success")}
-    return {**columns, "goals": np.stack([np.asarray(data[n], dtype=float) for n in goal_columns], axis=-1)}
+    goal_columns = sorted((n for n in data.dtype.names if n.startswith("goal_") and n[5:].isdigit()), key=lambda n: int(n[5:]))
+    return {**{name: np.asarray(data[name], dtype=float) for name in columns},
+            "goals": np.stack([np.asarray(data[n], dtype=float) for n in goal_columns], axis=-1)}
 
 
 def plot_trained_goals(maze: Any, episodes: dict[str, np.ndarray], moments: int = 3, *, title: str | None = None,

@@ -163,7 +163,7 @@ class CURROTGoalProposer(GoalProposer):
         self.refresh_every, self.ball_samples, self.projections = refresh_every, ball_samples, projections
         self.register_buffer("goal_low", low)
         self.register_buffer("goal_high", high)
-        self.register_buffer("particles", torch.minimum(torch.maximum(particles, low), high))
+        self.register_buffer("particles", particles.clamp(low, high))
         self.register_buffer("success_goals", torch.zeros(n, d))  # sorted by performance, best first
         self.register_buffer("success_perf", torch.zeros(n))
         self.register_buffer("success_size", torch.zeros((), dtype=torch.long))
@@ -184,7 +184,7 @@ class CURROTGoalProposer(GoalProposer):
         n = task_goal.shape[0]
         picked = self.particles[torch.randint(self.n_particles, (n,), device=self.particles.device)]
         jitter = (2 * torch.rand_like(picked) - 1) * 1e-3 * (self.goal_high - self.goal_low)
-        goals = torch.minimum(torch.maximum(picked + jitter, self.goal_low), self.goal_high)
+        goals = self._clip(picked + jitter)
         return goals.to(device=task_goal.device, dtype=task_goal.dtype)
 
     def curriculum_goals(self) -> Tensor:
@@ -318,7 +318,7 @@ class CURROTGoalProposer(GoalProposer):
         return self._clip(centres[:, None] + offsets)
 
     def _clip(self, goals: Tensor) -> Tensor:
-        return torch.minimum(torch.maximum(goals, self.goal_low), self.goal_high)
+        return goals.clamp(self.goal_low, self.goal_high)
 
     # ------------------------------------------------------------------ checkpointing
     def get_extra_state(self) -> dict[str, Any]:
