@@ -1,6 +1,6 @@
 """What each baseline teacher costs per 10,000 env steps on PointUMaze, call by call.
 
-Every teacher (``uniform``, ``alp_gmm``, ``acl``, ``currot``, ``plr``, ``goal_gan``, as the maze
+Every teacher (``uniform``, ``alp_gmm``, ``acl``, ``currot``, ``plr``, ``goal_gan``, ``gradient``, as the maze
 recipe builds them; GoalGAN's pre-training at construction is not counted) is driven through ``--episodes`` synthetic 100-step episodes, one at a time as the
 single-env maze recipe feeds them: ``propose_with_ids`` at each reset, ``update`` with the
 episode's feedback, and ``refresh`` whenever ``refresh_every`` episodes have passed. An
@@ -32,7 +32,7 @@ from torchrl_dicurl.envs.point_maze import PointMazeEnv
 from torchrl_dicurl.trainers import METHOD_TEACHERS, compose_config
 from torchrl_dicurl.trainers.assemble import make_task
 
-TEACHERS = ("uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan")
+TEACHERS = ("uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan", "gradient")
 HORIZON, OBS_DIM = 100, 6
 EPISODES_PER_10K_STEPS = 10_000 / HORIZON
 

@@ -10,12 +10,14 @@ from torchrl_dicurl.curriculum import (
     CURROTGoalProposer,
     EpisodeFeedback,
     GoalGANGoalProposer,
+    GRADIENTGoalProposer,
     PLRGoalProposer,
     VDSGoalProposer,
 )
 from torchrl_dicurl.curriculum.teachers.vds import EnsembleQ
 from torchrl_dicurl.curriculum.teachers.plr import replay_distribution
 from torchrl_dicurl.curriculum.teachers.currot import nadaraya_watson
+from torchrl_dicurl.curriculum.teachers.gradient import gradient_maze_return
 
 
 def feedback(goals: torch.Tensor, discounted_returns: torch.Tensor, goal_ids: torch.Tensor | None = None) -> EpisodeFeedback:
@@ -529,7 +531,8 @@ def test_goal_gan_trains_in_both_recipes(tiny_config, script):
     lambda: ALPGMMGoalProposer(None, None), lambda: ACLGoalProposer(None, None),
     lambda: CURROTGoalProposer(None, None, torch.zeros(5, 2)), lambda: PLRGoalProposer(None, None, obs_dim=2),
     lambda: GoalGANGoalProposer(None, None), lambda: VDSGoalProposer(None, None, obs_dim=2, action_dim=2),
-], ids=["alp_gmm", "acl", "currot", "plr", "goal_gan", "vds"])
+    lambda: GRADIENTGoalProposer(None, None, torch.zeros(5, 2), torch.ones(5, 2)),
+], ids=["alp_gmm", "acl", "currot", "plr", "goal_gan", "vds", "gradient"])
 def test_box_teachers_refuse_to_be_built_without_a_goal_box(build):
     with pytest.raises(ValueError, match="needs a goal box: give goal_low and goal_high"):
         build()
@@ -601,3 +604,115 @@ def test_vds_refreshes_in_the_fetch_recipe_with_ddpgs_actor(tiny_config):
     goals = teacher.propose(torch.zeros(50, 3))
     assert int(teacher.refreshes) == 1 and ((goals >= teacher.goal_low) & (goals <= teacher.goal_high)).all()
     assert (goals[:, 2] == teacher.goal_low[2]).all()  # FetchPush: z pinned to the table
+
+
+# ---------------------------------------------------------------------------- GRADIENT
+def gradient_teacher(**kwargs) -> GRADIENTGoalProposer:
+    """Source N(0, I), target N((8, 8), I) (100 points each, as the repository's U maze)."""
+    torch.manual_seed(0)
+    source, target = torch.randn(100, 2), torch.randn(100, 2) + 8.0
+    return GRADIENTGoalProposer([-4.0, -4.0], [12.0, 12.0], source, target, **kwargs)
+
+
+def w2(x: torch.Tensor, y: torch.Tensor) -> float:
+    import ot
+
+    return float(ot.emd2([], [], ot.dist(x.double().numpy(), y.double().numpy()))) ** 0.5
+
+
+def gradient_episodes(teacher: GRADIENTGoalProposer, n: int, success: bool, length: int = 20) -> EpisodeFeedback:
+    fb = feedback(teacher.propose(torch.zeros(n, 2)), torch.zeros(n))
+    fb.success, fb.lengths = torch.full((n,), success), torch.full((n,), length)
+    return fb
+
+
+def test_gradient_stages_lie_on_the_wasserstein_geodesic():
+    """Stage k is at t = k / K: W2(mu_0, mu_t) = t W2(mu_0, nu) and W2(mu_t, nu) = (1 - t) W2(mu_0, nu)."""
+    teacher = gradient_teacher(stages=4)
+    source, target = teacher.stage_goals().clone(), (teacher.pair_ends).clone()
+    total = w2(source, target)
+    for k in range(1, 5):
+        teacher.advance()
+        stage = teacher.stage_goals()
+        assert w2(source, stage) == pytest.approx(k / 4 * total, rel=1e-3)
+        assert w2(stage, target) == pytest.approx((1 - k / 4) * total, rel=1e-3, abs=1e-3)
+    torch.testing.assert_close(teacher.stage_goals().mean(0), target.mean(0))
+
+
+def test_gradient_goals_are_noisy_stage_points():
+    teacher = gradient_teacher(noise_std=0.1)
+    teacher.advance()
+    goals = teacher.propose(torch.zeros(4000, 2))
+    nearest = torch.cdist(goals, teacher.stage_goals()).min(-1).values
+    assert nearest.max() < 0.6 and nearest.mean() > 0.03  # N(0, 0.1^2) around the support
+    torch.testing.assert_close(goals.mean(0), teacher.stage_goals().mean(0), atol=0.1, rtol=0)
+
+
+def test_gradient_advances_while_returns_hold_and_stops_when_they_drop():
+    teacher = gradient_teacher(stages=10, test_every=50)
+    for _ in range(3):  # 150 successful 20-step episodes: return 0.81, three tests passed
+        stats = teacher.update(gradient_episodes(teacher, 50, success=True))
+    assert int(teacher.stage) == 3 and stats["curriculum/gradient_test_return"] == pytest.approx(0.81)
+    teacher.update(gradient_episodes(teacher, 49, success=False))
+    teacher.update(gradient_episodes(teacher, 1, success=True))
+    assert int(teacher.stage) == 3  # the test failed: the goals stay on the stage
+    teacher.update(gradient_episodes(teacher, 10, success=True))
+    assert int(teacher.stage) == 3 and int(teacher._test_count) == 10  # a test needs 50 episodes
+
+
+def test_gradient_stage_test_is_the_return_threshold_on_the_gradient_maze_reward():
+    assert gradient_maze_return(torch.tensor([True, True, False]), torch.tensor([1, 51, 100])).tolist() == \
+        pytest.approx([1.0, 0.5, -1.0])
+    teacher = gradient_teacher(test_every=2)
+    teacher.update(gradient_episodes(teacher, 2, success=True, length=52))  # return 0.49 < 0.5
+    assert int(teacher.stage) == 0
+    teacher.update(gradient_episodes(teacher, 2, success=True, length=51))  # return 0.5
+    assert int(teacher.stage) == 1
+
+
+def test_gradient_advances_after_the_stage_step_budget_and_stays_at_the_target():
+    teacher = gradient_teacher(stages=2, stage_max_steps=1000)
+    teacher.update(gradient_episodes(teacher, 10, success=False, length=100))  # 1,000 steps
+    assert int(teacher.stage) == 1 and int(teacher.stage_steps) == 0
+    for _ in range(5):
+        teacher.update(gradient_episodes(teacher, 50, success=True))
+    assert int(teacher.stage) == 2 and teacher.t == 1.0
+
+
+def test_gradient_state_dict_round_trip():
+    teacher = gradient_teacher()
+    teacher.update(gradient_episodes(teacher, 60, success=True))
+    again = GRADIENTGoalProposer([-4.0, -4.0], [12.0, 12.0], torch.zeros(100, 2), torch.zeros(100, 2))
+    again.load_state_dict(teacher.state_dict())
+    assert int(again.stage) == 1 and int(again._test_count) == 10 and int(again.stage_steps) == 200
+    torch.testing.assert_close(again.stage_goals(), teacher.stage_goals())
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"stages": 0}, "stages must be positive"), ({"noise_std": -0.1}, "noise_std must be >= 0"),
+    ({"source": torch.zeros(5, 3)}, r"source must be a \(n >= 1, 2\) point cloud"),
+])
+def test_gradient_refuses_bad_settings(kwargs, message):
+    kwargs = {"source": torch.zeros(5, 2), "target": torch.ones(5, 2), **kwargs}
+    with pytest.raises(ValueError, match=message):
+        GRADIENTGoalProposer([0.0, 0.0], [1.0, 1.0], **kwargs)
+
+
+@pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])
+def test_gradient_trains_in_both_recipes(tiny_config, script):
+    """method=gradient: the source is where the task starts, the target its desired goals, and
+    the training episodes reach the stage test."""
+    from torchrl_dicurl.trainers import build_run
+
+    run = build_run(tiny_config("method=gradient", "total_steps=300", script=script))
+    teacher = run.proposer
+    assert isinstance(teacher, GRADIENTGoalProposer) and len(teacher.pair_weights) == 100
+    from torchrl_dicurl.envs import gym_unwrapped
+
+    desired = torch.as_tensor(gym_unwrapped(run.eval_env).sample_desired_goals(2000), dtype=torch.float32)
+    assert (torch.cdist(teacher.pair_ends, desired).min(-1).values < 0.1).all()  # the target: desired goals
+    assert (teacher.pair_starts.mean(0) - teacher.pair_ends.mean(0)).norm() > 0.1
+    teacher.test_every, teacher.return_threshold = 1, -2.0  # every episode passes
+    teacher._test_returns = torch.zeros(1)
+    run.trainer.train()
+    assert int(teacher.stage) >= 1

@@ -32,6 +32,7 @@ from torchrl_dicurl.curriculum import (
     DiffusionTraining,
     FinalStateGoalProposer,
     GoalGANGoalProposer,
+    GRADIENTGoalProposer,
     GoalProposer,
     HGGGoalProposer,
     PassThroughGoalProposer,
@@ -40,6 +41,7 @@ from torchrl_dicurl.curriculum import (
     VDSGoalProposer,
 )
 from torchrl_dicurl.curriculum.teachers.currot import CURROT_PARTICLES
+from torchrl_dicurl.curriculum.teachers.gradient import GRADIENT_POINTS
 from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool, make_her_replay_buffer, stored_reward
 from torchrl_dicurl.envs import gym_unwrapped, make_env
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
@@ -239,16 +241,29 @@ def _acl_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) 
     return ACLGoalProposer(*curriculum_goal_box(task.gym))
 
 
-def _currot_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
-    """CURROT with the CURROT repository's maze settings, its particles starting where the task
-    is easy (BASELINES.md section 3.2): uniform in a maze's start cell, or at Fetch's object starts."""
+def _easy_goals(task: Task, n: int, spread: str) -> torch.Tensor:
+    """``(n, d)`` goals where the task is easy (BASELINES.md section 3.2): around a maze's start
+    (``spread="cell"``: uniform in its cell; ``"normal"``: ``N(start, I)``), or Fetch's object starts."""
     maze = getattr(task.gym, "maze", None)
-    if maze is not None:
-        start, half = np.asarray(maze.start), maze.cell_size / 2
-        particles = task.gym.np_random.uniform(start - half, start + half, size=(CURROT_PARTICLES, len(start)))
+    if maze is None:
+        return task.initial_goal_sampler(n)
+    start, rng = np.asarray(maze.start), task.gym.np_random
+    if spread == "cell":
+        goals = rng.uniform(start - maze.cell_size / 2, start + maze.cell_size / 2, size=(n, len(start)))
     else:
-        particles = task.initial_goal_sampler(CURROT_PARTICLES)
-    return CURROTGoalProposer(*curriculum_goal_box(task.gym), torch.as_tensor(particles, dtype=torch.float32))
+        goals = rng.normal(start, 1.0, size=(n, len(start)))
+    return torch.as_tensor(goals, dtype=torch.float32)
+
+
+def _currot_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """CURROT with the CURROT repository's maze settings, its particles uniform in the start cell."""
+    return CURROTGoalProposer(*curriculum_goal_box(task.gym), _easy_goals(task, CURROT_PARTICLES, "cell"))
+
+
+def _gradient_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """GRADIENT with its repository's defaults, from ``N(start, I)`` to the task's desired goals."""
+    source, target = _easy_goals(task, GRADIENT_POINTS, "normal"), task.desired_goals(GRADIENT_POINTS)
+    return GRADIENTGoalProposer(*curriculum_goal_box(task.gym), source, target)
 
 
 def _plr_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
@@ -283,6 +298,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "plr": _plr_teacher,
     "goal_gan": _goal_gan_teacher,
     "vds": _vds_teacher,
+    "gradient": _gradient_teacher,
     **{method: _task_goal_teacher for method in TASK_GOAL_METHODS},
 }
 """``method`` -> the builder of its teacher; a new teacher is one entry here."""

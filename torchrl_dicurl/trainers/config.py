@@ -29,7 +29,7 @@ from torchrl_dicurl.objectives.common import Q_REDUCTIONS
 TASK_GOAL_METHODS = ("sac", "sac_random_start", "plain_sac", "ddpg_her")
 """The methods without a curriculum: every episode trains on the task's own goal."""
 
-METHODS = ("dicurl", "dicurl_st", "hgg", "uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan", "vds", *TASK_GOAL_METHODS)
+METHODS = ("dicurl", "dicurl_st", "hgg", "uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan", "vds", "gradient", *TASK_GOAL_METHODS)
 """Training variants, each a teacher (see :data:`~torchrl_dicurl.trainers.assemble.METHOD_TEACHERS`):
 DiCuRL, its s_T strategy (Supp. B), HGG (Fetch), uniform goals over the feasible goal space
 (``uniform``, the floor a curriculum must beat), ALP-GMM (``alp_gmm``, Portelas et al. 2019, with
@@ -37,7 +37,8 @@ the CURROT repository's settings), ACL (``acl``, Graves et al. 2017: Exp3.S over
 (``currot``, Klink et al. 2022: goal particles moved by optimal transport under a success bound),
 PLR (``plr``, Jiang et al. 2021: goals replayed by positive value loss and staleness), GoalGAN
 (``goal_gan``, Florensa et al. 2018: a GAN of goals of intermediate success), VDS (``vds``, Zhang et
-al. 2020: goals where a Q ensemble disagrees), and
+al. 2020: goals where a Q ensemble disagrees), GRADIENT (``gradient``, Huang et al. 2022: stages
+along the Wasserstein geodesic from the start to the task's goals, advanced on returns), and
 no curriculum -- ``sac`` / ``ddpg_her``
 from the fixed start and ``sac_random_start`` from a random feasible start, both with the
 maze recipe's HER, AIM reward and residual goals; ``plain_sac`` is the paper's Fig. 5 SAC

@@ -6,6 +6,7 @@ from torchrl_dicurl.curriculum.teachers.alp_gmm import ALPGMMGoalProposer
 from torchrl_dicurl.curriculum.teachers.currot import CURROTGoalProposer
 from torchrl_dicurl.curriculum.teachers.dicurl import DiffusionGoalProposer, DiffusionTraining, FinalStateGoalProposer
 from torchrl_dicurl.curriculum.teachers.goal_gan import GoalGANGoalProposer
+from torchrl_dicurl.curriculum.teachers.gradient import GRADIENTGoalProposer
 from torchrl_dicurl.curriculum.teachers.hgg import HGGGoalProposer
 from torchrl_dicurl.curriculum.teachers.passthrough import PassThroughGoalProposer
 from torchrl_dicurl.curriculum.teachers.plr import PLRGoalProposer
@@ -21,6 +22,7 @@ __all__ = [
     "DiffusionTraining",
     "FinalStateGoalProposer",
     "GoalGANGoalProposer",
+    "GRADIENTGoalProposer",
     "HGGGoalProposer",
     "PassThroughGoalProposer",
     "PLRGoalProposer",
