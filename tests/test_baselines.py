@@ -11,6 +11,7 @@ from torchrl_dicurl.curriculum import (
     EpisodeFeedback,
     GoalGANGoalProposer,
     GRADIENTGoalProposer,
+    OUTPACEGoalProposer,
     PLRGoalProposer,
     VDSGoalProposer,
 )
@@ -18,6 +19,8 @@ from torchrl_dicurl.curriculum.teachers.vds import EnsembleQ
 from torchrl_dicurl.curriculum.teachers.plr import replay_distribution
 from torchrl_dicurl.curriculum.teachers.currot import nadaraya_watson
 from torchrl_dicurl.curriculum.teachers.gradient import gradient_maze_return
+from torchrl_dicurl.curriculum.teachers.outpace import outpace_cost
+from torchrl_dicurl.modules import MetaNMLClassifier
 
 
 def feedback(goals: torch.Tensor, discounted_returns: torch.Tensor, goal_ids: torch.Tensor | None = None) -> EpisodeFeedback:
@@ -716,3 +719,178 @@ def test_gradient_trains_in_both_recipes(tiny_config, script):
     teacher._test_returns = torch.zeros(1)
     run.trainer.train()
     assert int(teacher.stage) >= 1
+
+
+# ---------------------------------------------------------------------------- OUTPACE
+def visited(n: int) -> torch.Tensor:
+    """Achieved goals of a learner that has explored the start cell [-2, 2]^2."""
+    return torch.rand(n, 2) * 4 - 2
+
+
+def fitted_classifier(epochs: int = 3) -> MetaNMLClassifier:
+    """Trained on visits to the start cell against goals at (8, 8); 256 wide: narrower nets take
+    too small a step for either label to fit far from the data."""
+    torch.manual_seed(0)
+    nml = MetaNMLClassifier(2, hidden_dim=256)
+    nml.fit(positives=torch.randn(100, 2) * 0.5 + 8.0, negatives=visited(512), epochs=epochs)
+    return nml
+
+
+def test_meta_nml_one_step_adaptation_is_exact():
+    """The rank-P form equals one materialised gradient step on each task's weighted loss."""
+    import torch.nn.functional as F
+    from torch.func import functional_call, grad
+
+    nml = fitted_classifier(epochs=0)
+    tasks = nml.tasks(torch.randn(3, 2), torch.tensor([0.0, 1.0, 1.0]))
+    points = torch.randn(3, 5, 2)
+    fast = nml.adapted_logits(tasks, points)
+    params = dict(nml.named_parameters())
+    for k in range(3):
+        x = torch.cat([tasks.support, tasks.queries[k:k + 1]])
+        y = torch.cat([tasks.support_labels, tasks.labels[k:k + 1]])
+        w = torch.cat([tasks.support_weights[k], torch.tensor([tasks.query_weight])])
+
+        def loss(p):
+            logits = functional_call(nml, p, (x,))
+            return (w * F.binary_cross_entropy_with_logits(logits, y, reduction="none")).sum() / w.sum()
+
+        step = grad(loss)(params)
+        adapted = {name: value - nml.inner_lr * step[name] for name, value in params.items()}
+        slow = functional_call(nml, adapted, (points[k],))
+        assert not torch.allclose(slow, nml(points[k]), atol=1e-4)  # the step changed the logits
+        torch.testing.assert_close(fast[k], slow, atol=1e-5, rtol=1e-4)
+
+
+def test_meta_nml_training_lowers_the_meta_loss():
+    nml = fitted_classifier(epochs=0)
+    queries, labels = torch.cat([visited(32), torch.full((32, 2), 8.0)]), torch.cat([torch.zeros(32), torch.ones(32)])
+
+    def loss() -> float:
+        torch.manual_seed(1)  # the same support points
+        with torch.no_grad():
+            return float(nml.meta_loss(nml.tasks(queries, labels)))
+
+    before = loss()
+    nml.fit(nml.train_points[nml.train_labels == 1], nml.train_points[nml.train_labels == 0], epochs=2)
+    assert loss() < 0.6 * before and int(nml.fits) == 2
+
+
+def test_meta_nml_is_uncertain_where_nothing_was_visited():
+    nml = fitted_classifier()
+    p = nml.nml_probability(torch.tensor([[0.0, 0.0], [1.0, -1.0], [8.0, 8.0], [8.0, -6.0], [-8.0, 8.0]]))
+    assert (p[:2] < 0.3).all() and p[2] > 0.7  # visited: near 0; goal-like: near 1
+    assert ((p[3:] - 0.5).abs() < 0.1).all()  # unvisited: either label fits, about 0.5
+
+
+class OutpaceContext:
+    """A refresh context: a pool of trajectories, stored achieved goals in the start cell, desired
+    goals at (8, 8) and an AIM potential ``-|ag - g|``."""
+
+    def __init__(self, trajectories: list[torch.Tensor], env_steps: int = 5000):
+        self.pool = type("Pool", (), {"episodes": [{"achieved_goal": t} for t in trajectories],
+                                      "__len__": lambda self: len(self.episodes)})()
+        self.replay_buffer, self.env_steps = [None], env_steps
+        self.aim_potential = lambda ag, g: -(ag - g).norm(dim=-1, keepdim=True)
+
+    def sample_stored(self, n: int) -> dict:
+        return {"achieved_goal": visited(n)}
+
+    def desired_goals(self, n: int) -> torch.Tensor:
+        return torch.full((n, 2), 8.0)
+
+
+def line(end, steps: int = 40) -> torch.Tensor:
+    """A trajectory from the origin to ``end``."""
+    return torch.linspace(0, 1, steps)[:, None] * torch.tensor(end)
+
+
+def outpace_teacher(**kwargs) -> OUTPACEGoalProposer:
+    return OUTPACEGoalProposer(2, goal_low=-10.0, goal_high=10.0, max_distance=8.0, distance_threshold=0.5,
+                               classifier=MetaNMLClassifier(2, hidden_dim=128), **kwargs)
+
+
+def test_outpace_selection_prefers_the_unvisited_ends_of_trajectories():
+    torch.manual_seed(0)
+    teacher = outpace_teacher(n_goals=2, pool_trajectories=4)
+    ctx = OutpaceContext([line([1.5, 1.5]), line([-1.5, 1.0]), line([6.0, -6.0]), line([-6.0, 6.0])])
+    stats = teacher.refresh(ctx)
+    assert int(teacher.classifier.fits) == 1 and "curriculum/outpace_meta_nml_loss" in stats
+    pool = teacher.pool
+    assert len(pool) == 2 and (pool.abs() > 2.5).all()  # out of the start cell, on the two that left it
+    assert sorted(torch.sign(pool[:, 0]).tolist()) == [-1.0, 1.0]
+
+
+def test_outpace_repeats_a_short_pool_and_keeps_the_best_trajectorys_goal():
+    """As the reference's pad(): 2 trajectories repeated to 10, the 3 best are copies of one."""
+    torch.manual_seed(0)
+    teacher = outpace_teacher(n_goals=3, pool_trajectories=10)
+    stats = teacher.refresh(OutpaceContext([line([1.0, 1.0]), line([-6.0, 6.0]), line([0.1, 0.1])]))
+    assert stats["curriculum/outpace_trajectories"] == 2  # the last one did not move
+    pool = teacher.pool
+    assert (pool == pool[0]).all() and pool[0, 0] < -2.5 and pool[0, 1] > 2.5  # one point of the far trajectory
+
+
+def test_outpace_cost_weighs_the_temporal_distance_by_d_one_minus_gamma_over_l():
+    teacher = outpace_teacher(gamma=0.99, L=50.0)
+    assert teacher.aim_weight == pytest.approx(8.0 * 0.01 / 50)
+    cost = outpace_cost(torch.tensor([0.5, 0.5, 0.05]), torch.tensor([1.0, 3.0, 5.0]), teacher.aim_weight)
+    assert cost[1] < cost[0]  # equal uncertainty: the farther goal wins the tie
+    assert cost[2] > cost[0]  # the uncertainty term outweighs the temporal distance
+
+
+def test_outpace_trains_its_classifier_every_3000_steps():
+    torch.manual_seed(0)
+    teacher = outpace_teacher()
+    trajectories = [line([-6.0, 6.0])]
+    teacher.refresh(OutpaceContext(trajectories, env_steps=2000))
+    teacher.refresh(OutpaceContext(trajectories, env_steps=4000))
+    assert int(teacher.classifier.fits) == 1
+    teacher.refresh(OutpaceContext(trajectories, env_steps=5000))
+    assert int(teacher.classifier.fits) == 2 and int(teacher.last_fit_step) == 5000
+
+
+def test_outpace_draws_again_where_the_goal_is_already_achieved():
+    torch.manual_seed(0)
+    teacher = outpace_teacher(noise_std=0.0)
+    teacher.set_pool(torch.tensor([[0.0, 0.0], [5.0, 5.0]]))
+    goals = teacher.propose(torch.zeros(500, 2), achieved_goal=torch.zeros(500, 2))
+    assert (goals == 5.0).all(-1).float().mean() > 0.98  # 10 draws: (1/2)^10 keep the achieved one
+    assert (teacher.propose(torch.zeros(500, 2)) == 0.0).all(-1).float().mean() > 0.4  # no achieved goal: no check
+
+
+def test_outpace_state_dict_round_trip():
+    torch.manual_seed(0)
+    teacher = outpace_teacher()
+    teacher.refresh(OutpaceContext([line([-6.0, 6.0]), line([6.0, -6.0])]))
+    again = outpace_teacher()
+    again.load_state_dict(teacher.state_dict())
+    torch.testing.assert_close(again.pool, teacher.pool)
+    assert int(again.classifier.fits) == 1 and int(again.last_fit_step) == 5000
+    queries = torch.randn(20, 2) * 5
+    torch.manual_seed(1)
+    expected = teacher.classifier.nml_probability(queries)
+    torch.manual_seed(1)
+    torch.testing.assert_close(again.classifier.nml_probability(queries), expected)
+    assert again.classifier.optimizer.state_dict()["state"]
+
+
+def test_outpace_refuses_a_refresh_without_the_aim_potential():
+    ctx = OutpaceContext([line([-6.0, 6.0])])
+    ctx.aim_potential = None
+    with pytest.raises(ValueError, match="OUTPACE needs the AIM potential"):
+        outpace_teacher().refresh(ctx)
+
+
+@pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])
+def test_outpace_trains_in_both_recipes(tiny_config, script):
+    """method=outpace: the run trains the AIM potential the cost reads, and refreshes fill the pool."""
+    from torchrl_dicurl.trainers import build_run
+
+    run = build_run(tiny_config("method=outpace", "total_steps=300", script=script))
+    teacher = run.proposer
+    assert isinstance(teacher, OUTPACEGoalProposer) and run.aim_loss is not None
+    teacher.classifier = MetaNMLClassifier(teacher.goal_dim, hidden_dim=32)  # the default 2 x 2048 is slow here
+    teacher.refresh_every, teacher.min_movement = 1, 0.0
+    run.trainer.train()
+    assert int(teacher.classifier.fits) == 1 and len(teacher.pool) == teacher.n_goals

@@ -49,6 +49,8 @@ class RefreshContext:
         desired_goal_sampler: ``n -> (n, d)`` samples of the target (desired-goal) distribution.
         initial_goal_sampler: ``n -> (n, d)`` the tasks' initial achieved goals, or ``None``.
         agent_loss: the agent's ``SACLoss`` / ``DDPGLoss`` (its critic), or ``None``.
+        aim_potential: the AIM potential ``f(ag, g)`` (:class:`~torchrl_dicurl.modules.AIMPotential`),
+            or ``None``.
         env_steps: env steps collected so far.
         episodes: episodes finished so far.
         refreshes: refreshes done before this one.
@@ -63,6 +65,7 @@ class RefreshContext:
     desired_goal_sampler: Callable[[int], Tensor]
     initial_goal_sampler: Callable[[int], Tensor] | None = None
     agent_loss: LossModule | None = None
+    aim_potential: nn.Module | None = None
     env_steps: int = 0
     episodes: int = 0
     refreshes: int = 0

@@ -1,4 +1,5 @@
-"""Networks: the conditional goal diffusion model, the AIM potential, input normalisation."""
+"""Networks: the conditional goal diffusion model, the AIM potential, OUTPACE's meta-NML classifier,
+input normalisation."""
 from __future__ import annotations
 
 from torchrl_dicurl.modules.aim import AIMPotential
@@ -9,6 +10,7 @@ from torchrl_dicurl.modules.diffusion import (
     SinusoidalTimeEmbedding,
     vp_beta_schedule,
 )
+from torchrl_dicurl.modules.meta_nml import MetaNMLClassifier
 from torchrl_dicurl.modules.normalization import FixedNormalizer, NormalizedInputs, RunningNormalizer
 
 __all__ = [
@@ -16,6 +18,7 @@ __all__ = [
     "GoalDenoiser",
     "GoalDiffusion",
     "FixedNormalizer",
+    "MetaNMLClassifier",
     "NormalizedInputs",
     "RunningNormalizer",
     "SinusoidalTimeEmbedding",

@@ -35,6 +35,7 @@ from torchrl_dicurl.curriculum import (
     GRADIENTGoalProposer,
     GoalProposer,
     HGGGoalProposer,
+    OUTPACEGoalProposer,
     PassThroughGoalProposer,
     PLRGoalProposer,
     UniformGoalProposer,
@@ -178,15 +179,20 @@ def curriculum_goal_box(task: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def max_initial_distance(task: Any, n: int = 1000) -> float:
-    """HGG's ``D``: the largest distance between a task's initial object and its goal.
+    """HGG's and OUTPACE's ``D``: the largest distance between a task's initial achieved goal (the
+    object, or a maze's start) and its goal, over ``n`` draws.
 
     Examples:
         >>> from torchrl_dicurl.envs import gym_unwrapped, make_env
         >>> d = max_initial_distance(gym_unwrapped(make_env("FetchPush", seed=0)))
         >>> 0.2 < d < 0.7
         True
+        >>> round(max_initial_distance(gym_unwrapped(make_env("PointUMaze", seed=0))))
+        8
     """
-    distance = np.linalg.norm(task.sample_initial_achieved_goals(n) - task.sample_desired_goals(n), axis=-1)
+    sample_initial = getattr(task, "sample_initial_achieved_goals", None)
+    initial = sample_initial(n) if sample_initial is not None else np.asarray(task.maze.start)
+    distance = np.linalg.norm(initial - task.sample_desired_goals(n), axis=-1)
     return float(distance.max())
 
 
@@ -283,6 +289,13 @@ def _vds_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) 
                            gamma=cfg.agent.gamma)
 
 
+def _outpace_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
+    """OUTPACE with its maze settings; its cost reads the run's AIM potential (the hook hands it over)."""
+    low, high = curriculum_goal_box(task.gym)
+    return OUTPACEGoalProposer(task.goal_dim, goal_low=low, goal_high=high, max_distance=max_initial_distance(task.gym),
+                               distance_threshold=task.distance_threshold, gamma=cfg.agent.gamma)
+
+
 def _task_goal_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
     return PassThroughGoalProposer()
 
@@ -299,6 +312,7 @@ METHOD_TEACHERS: dict[str, Callable[[TrainConfig, Task, GoalDiffusion | None], G
     "goal_gan": _goal_gan_teacher,
     "vds": _vds_teacher,
     "gradient": _gradient_teacher,
+    "outpace": _outpace_teacher,
     **{method: _task_goal_teacher for method in TASK_GOAL_METHODS},
 }
 """``method`` -> the builder of its teacher; a new teacher is one entry here."""
@@ -469,7 +483,7 @@ def build_run(cfg: TrainConfig) -> Run:
     teacher = METHOD_TEACHERS[cfg.method](cfg, task, diffusion).to(cfg.device)
     train_env, curriculum = make_train_env(cfg, task, teacher, diffusion)
     agent = AGENT_BUILDERS[cfg.agent.algorithm](cfg, task, train_env)
-    aim_loss = make_aim_loss(cfg, task) if cfg.agent.reward == "aim" or cfg.uses_diffusion else None
+    aim_loss = make_aim_loss(cfg, task) if cfg.uses_aim else None
     replay_buffer = make_replay_buffer(cfg, task, aim_loss)
     collector = Collector(
         train_env, agent.policy, frames_per_batch=cfg.agent.frames_per_batch,
@@ -485,7 +499,7 @@ def build_run(cfg: TrainConfig) -> Run:
     hooks = Algorithm2Hooks(
         agent=agent.hooks,
         aim=make_aim_hook(cfg, aim_loss, replay_buffer) if aim_loss is not None else None,
-        curriculum=_curriculum_hook(cfg, task, teacher, replay_buffer, agent.loss),
+        curriculum=_curriculum_hook(cfg, task, teacher, replay_buffer, agent.loss, aim_loss),
         evaluation=EvaluationHook(
             task.eval_env, agent.actor, every_steps=cfg.eval_every_steps, episodes=cfg.eval_episodes,
             max_steps=task.horizon, table=METRICS_TABLE, stop_at_success=cfg.stop_at_success,
@@ -500,11 +514,12 @@ def build_run(cfg: TrainConfig) -> Run:
 
 
 def _curriculum_hook(cfg: TrainConfig, task: Task, teacher: GoalProposer, replay_buffer: ReplayBuffer,
-                     agent_loss: LossModule) -> CurriculumHook:
+                     agent_loss: LossModule, aim_loss: AIMLoss | None) -> CurriculumHook:
     """The teacher's hook: the trajectory pool, episode feedback and the refresh schedule."""
     c = cfg.curriculum
     pool = TrajectoryPool(c.pool_trajectories, extra_keys=("achieved_goal",), min_displacement=c.pool_min_displacement,
                           repeat_to_capacity=c.pool_repeat_to_capacity)
     return CurriculumHook(teacher, replay_buffer, pool, task.desired_goals, initial_goal_sampler=task.initial_goal_sampler,
-                          agent_loss=agent_loss, feedback=EpisodeFeedbackTracker(gamma=cfg.agent.gamma),
+                          agent_loss=agent_loss, aim_potential=None if aim_loss is None else aim_loss.potential,
+                          feedback=EpisodeFeedbackTracker(gamma=cfg.agent.gamma),
                           goals_table=GOALS_TABLE, episodes_table=EPISODES_TABLE)

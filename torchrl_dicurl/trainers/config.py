@@ -29,7 +29,7 @@ from torchrl_dicurl.objectives.common import Q_REDUCTIONS
 TASK_GOAL_METHODS = ("sac", "sac_random_start", "plain_sac", "ddpg_her")
 """The methods without a curriculum: every episode trains on the task's own goal."""
 
-METHODS = ("dicurl", "dicurl_st", "hgg", "uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan", "vds", "gradient", *TASK_GOAL_METHODS)
+METHODS = ("dicurl", "dicurl_st", "hgg", "uniform", "alp_gmm", "acl", "currot", "plr", "goal_gan", "vds", "gradient", "outpace", *TASK_GOAL_METHODS)
 """Training variants, each a teacher (see :data:`~torchrl_dicurl.trainers.assemble.METHOD_TEACHERS`):
 DiCuRL, its s_T strategy (Supp. B), HGG (Fetch), uniform goals over the feasible goal space
 (``uniform``, the floor a curriculum must beat), ALP-GMM (``alp_gmm``, Portelas et al. 2019, with
@@ -38,7 +38,9 @@ the CURROT repository's settings), ACL (``acl``, Graves et al. 2017: Exp3.S over
 PLR (``plr``, Jiang et al. 2021: goals replayed by positive value loss and staleness), GoalGAN
 (``goal_gan``, Florensa et al. 2018: a GAN of goals of intermediate success), VDS (``vds``, Zhang et
 al. 2020: goals where a Q ensemble disagrees), GRADIENT (``gradient``, Huang et al. 2022: stages
-along the Wasserstein geodesic from the start to the task's goals, advanced on returns), and
+along the Wasserstein geodesic from the start to the task's goals, advanced on returns), OUTPACE
+(``outpace``, Cho et al. 2023: pooled achieved goals ranked by a meta-NML classifier's uncertainty
+and the AIM temporal distance), and
 no curriculum -- ``sac`` / ``ddpg_her``
 from the fixed start and ``sac_random_start`` from a random feasible start, both with the
 maze recipe's HER, AIM reward and residual goals; ``plain_sac`` is the paper's Fig. 5 SAC
@@ -287,6 +289,12 @@ class TrainConfig:
     def uses_diffusion(self) -> bool:
         """Whether the teacher is DiCuRL's (a goal diffusion model and the AIM potential)."""
         return self.method in ("dicurl", "dicurl_st")
+
+    @property
+    def uses_aim(self) -> bool:
+        """Whether the run trains the AIM potential: for the reward, or for a teacher that reads
+        it (DiCuRL's Eq. 11, OUTPACE's temporal distance)."""
+        return self.agent.reward == "aim" or self.uses_diffusion or self.method == "outpace"
 
     def to_dict(self) -> dict[str, Any]:
         """The settings as plain nested dicts (``summary.json``'s ``config``)."""

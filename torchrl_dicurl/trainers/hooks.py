@@ -19,6 +19,7 @@ from collections.abc import Callable
 from typing import Any
 
 import torch
+from torch import nn
 from tensordict import TensorDictBase
 from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
@@ -97,6 +98,7 @@ class CurriculumHook(TrainerHookBase):
         initial_goal_sampler: ``n -> (n, goal_dim)`` initial achieved goals of the tasks
             (Fetch: the object's start), for teachers that weigh where each task starts.
         agent_loss: the agent's ``SACLoss`` / ``DDPGLoss``, for teachers that read its critic.
+        aim_potential: the AIM potential, for teachers that read it (OUTPACE).
         feedback: the tracker that builds episode feedback (default: one with the sparse
             return's ``gamma`` 0.99).
         goals_table: if given, every refresh logs the teacher's ``curriculum_goals()`` to this
@@ -121,6 +123,7 @@ class CurriculumHook(TrainerHookBase):
         *,
         initial_goal_sampler: Callable[[int], torch.Tensor] | None = None,
         agent_loss: LossModule | None = None,
+        aim_potential: nn.Module | None = None,
         feedback: EpisodeFeedbackTracker | None = None,
         goals_table: str | None = None,
         episodes_table: str | None = None,
@@ -133,6 +136,7 @@ class CurriculumHook(TrainerHookBase):
         self.desired_goal_sampler = desired_goal_sampler
         self.initial_goal_sampler = initial_goal_sampler
         self.agent_loss = agent_loss
+        self.aim_potential = aim_potential
         self.feedback = feedback if feedback is not None else EpisodeFeedbackTracker()
         if teacher.needs_observations:
             self.feedback.keep_observations = True  # before the first batch, so every episode has them all
@@ -178,7 +182,7 @@ class CurriculumHook(TrainerHookBase):
         """What a refresh now reads."""
         return RefreshContext(
             replay_buffer=self.replay_buffer, pool=self.pool, desired_goal_sampler=self.desired_goal_sampler,
-            initial_goal_sampler=self.initial_goal_sampler, agent_loss=self.agent_loss,
+            initial_goal_sampler=self.initial_goal_sampler, agent_loss=self.agent_loss, aim_potential=self.aim_potential,
             env_steps=self.env_steps,
             episodes=self.pool.episodes_finished, refreshes=self.updates,
         )

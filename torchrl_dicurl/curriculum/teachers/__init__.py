@@ -8,6 +8,7 @@ from torchrl_dicurl.curriculum.teachers.dicurl import DiffusionGoalProposer, Dif
 from torchrl_dicurl.curriculum.teachers.goal_gan import GoalGANGoalProposer
 from torchrl_dicurl.curriculum.teachers.gradient import GRADIENTGoalProposer
 from torchrl_dicurl.curriculum.teachers.hgg import HGGGoalProposer
+from torchrl_dicurl.curriculum.teachers.outpace import OUTPACEGoalProposer
 from torchrl_dicurl.curriculum.teachers.passthrough import PassThroughGoalProposer
 from torchrl_dicurl.curriculum.teachers.plr import PLRGoalProposer
 from torchrl_dicurl.curriculum.teachers.pool import PoolGoalProposer
@@ -24,6 +25,7 @@ __all__ = [
     "GoalGANGoalProposer",
     "GRADIENTGoalProposer",
     "HGGGoalProposer",
+    "OUTPACEGoalProposer",
     "PassThroughGoalProposer",
     "PLRGoalProposer",
     "PoolGoalProposer",
