@@ -52,7 +52,7 @@ PAPER_STEPS_TO_SUCCESS: dict[float, dict[str, dict[str, tuple[int, int] | None]]
 PAPER_TABLE = {1.0: "Table 2", 0.3: "Table 4 (Supp. C)"}
 """Where each threshold's numbers are printed in the paper."""
 
-METHOD_TO_PAPER = {"dicurl": "DiCuRL", "currot": "CURROT", "alp_gmm": "ALP-GMM", "plr": "PLR", "acl": "ACL", "goal_gan": "GoalGAN", "vds": "VDS", "gradient": "GRADIENT"}
+METHOD_TO_PAPER = {"dicurl": "DiCuRL", "currot": "CURROT", "alp_gmm": "ALP-GMM", "plr": "PLR", "acl": "ACL", "goal_gan": "GoalGAN", "vds": "VDS", "gradient": "GRADIENT", "outpace": "OUTPACE"}
 """This library's ``method`` values that the paper reports, by the paper's row name. Ours all
 train the maze recipe's SAC + HER + AIM reward (``preset=harness``); the paper's baselines ran
 on their authors' code (BASELINES.md section 2.1)."""

@@ -83,7 +83,7 @@ METHOD_LABELS = {
     "plain_sac": "SAC (Fig. 5: sparse reward, no HER)",
     "ddpg_her": "DDPG + HER (Fetch)", "hgg": "HGG + DDPG (Fetch)",
     "uniform": "uniform goals (SAC + HER + AIM)", "alp_gmm": "ALP-GMM", "acl": "ACL", "currot": "CURROT", "plr": "PLR",
-    "goal_gan": "GoalGAN", "vds": "VDS", "gradient": "GRADIENT",
+    "goal_gan": "GoalGAN", "vds": "VDS", "gradient": "GRADIENT", "outpace": "OUTPACE",
 }
 
 NOT_RUN = "—"
@@ -226,7 +226,7 @@ def sweep_command(
 
     Args:
         methods: ``method`` values (:data:`~torchrl_dicurl.trainers.config.METHODS`): ``dicurl``,
-            ``dicurl_st``, the baseline teachers (``uniform``, ``alp_gmm``, ``acl``, ``currot``, ``plr``, ``goal_gan``, ``vds``, ``gradient``),
+            ``dicurl_st``, the baseline teachers (``uniform``, ``alp_gmm``, ``acl``, ``currot``, ``plr``, ``goal_gan``, ``vds``, ``gradient``, ``outpace``),
             ``sac``, ``sac_random_start`` on the mazes (``plain_sac`` in a grid of its own, with the override ``preset=plain_sac``); ``ddpg_her``, ``hgg``, ``dicurl`` on the Fetch tasks.
         envs: maze names (``PointUMaze``, ...), or Fetch tasks (``FetchPush``, ...): the
             ``env=`` config group options.
@@ -737,7 +737,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      "or submitit (SLURM) launcher. Every job's config is composed and checked "
                                      "first; a bad setting is refused before anything is launched.")
     run.add_argument("--methods", type=_names, default="dicurl,sac",
-                     help="comma-separated method= values: dicurl, dicurl_st, uniform, alp_gmm, acl, currot, plr, goal_gan, vds, gradient, "
+                     help="comma-separated method= values: dicurl, dicurl_st, uniform, alp_gmm, acl, currot, plr, goal_gan, vds, gradient, outpace, "
                           "sac, sac_random_start, plain_sac on the mazes; ddpg_her, hgg, dicurl on the Fetch tasks "
                           "(default: %(default)s)")
     run.add_argument("--envs", type=_names, default="PointUMaze",

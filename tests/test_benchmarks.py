@@ -111,7 +111,7 @@ def test_tables_mean_std_not_reached_and_paper_columns(grid):
     )
     assert ("| DiCuRL (`dicurl`) | 25,000 +- 5,000 (2 of 3 seeds reached) | 28,333 +- 3,036 | — "
             "| 108,428 +- 34,718 | — | 305,833 +- 43,225 |") in markdown
-    assert "| OUTPACE | — | 29,800 +- 4,166 |" in markdown
+    assert "| OUTPACE (`outpace`) | — | 29,800 +- 4,166 |" in markdown
     assert "| SAC + HER + AIM (`sac`) | not reached (0 of 2 seeds in 60,000 steps) | — |" in markdown
 
 

@@ -38,16 +38,10 @@ DISTANCE_RATE = 2.3
 
 
 class NMLTasks(NamedTuple):
-    """A batch of ``n`` tasks on ``P`` shared support points.
-
-    Attributes:
-        queries: ``(n, d)`` query points.
-        labels: ``(n,)`` their proposed labels (0 or 1).
-        support: ``(P, d)`` support points.
-        support_labels: ``(P,)`` their labels.
-        support_weights: ``(n, P)`` each support point's weight in each task.
-        query_weight: the query's weight in its own task.
-    """
+    """A batch of ``n`` tasks on ``P`` shared support points: ``queries`` ``(n, d)`` with their
+    proposed ``labels`` ``(n,)`` (0 or 1), the ``support`` points ``(P, d)`` with their
+    ``support_labels`` ``(P,)``, each support point's weight in each task, ``support_weights``
+    ``(n, P)``, and the query's weight in its own task, ``query_weight``."""
 
     queries: Tensor
     labels: Tensor

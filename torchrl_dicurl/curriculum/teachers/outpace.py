@@ -61,8 +61,8 @@ def outpace_cost(nml_probability: Tensor, temporal_distance: Tensor, weight: flo
 
     Examples:
         >>> import torch
-        >>> outpace_cost(torch.tensor([0.5, 0.5, 1.0]), torch.tensor([0.0, 2.0, 1.0]), weight=0.1)
-        tensor([0.7931, 0.5931, 0.0000])
+        >>> outpace_cost(torch.tensor([0.5, 0.5, 0.25]), torch.tensor([0.0, 2.0, 1.0]), weight=0.1)
+        tensor([0.7931, 0.5931, 1.3863])
     """
     spread = temporal_distance.max() - temporal_distance.min()
     scaled = 2 * (temporal_distance - temporal_distance.min()) / spread.clamp(min=1e-12) - 1
