@@ -624,8 +624,11 @@ def w2(x: torch.Tensor, y: torch.Tensor) -> float:
 
 
 def gradient_episodes(teacher: GRADIENTGoalProposer, n: int, success: bool, length: int = 20) -> EpisodeFeedback:
+    """``n`` episodes of ``length`` steps, successful at their last step or never (residual goals
+    would make them 100 steps long: the stage test must not read the length)."""
     fb = feedback(teacher.propose(torch.zeros(n, 2)), torch.zeros(n))
-    fb.success, fb.lengths = torch.full((n,), success), torch.full((n,), length)
+    fb.success, fb.lengths = torch.full((n,), success), torch.full((n,), 100)
+    fb.returns = torch.full((n,), -float(length - 1 if success else length))
     return fb
 
 
@@ -664,7 +667,7 @@ def test_gradient_advances_while_returns_hold_and_stops_when_they_drop():
 
 
 def test_gradient_stage_test_is_the_return_threshold_on_the_gradient_maze_reward():
-    assert gradient_maze_return(torch.tensor([True, True, False]), torch.tensor([1, 51, 100])).tolist() == \
+    assert gradient_maze_return(torch.tensor([True, True, False]), torch.tensor([0.0, -50.0, -100.0])).tolist() == \
         pytest.approx([1.0, 0.5, -1.0])
     teacher = gradient_teacher(test_every=2)
     teacher.update(gradient_episodes(teacher, 2, success=True, length=52))  # return 0.49 < 0.5
@@ -687,7 +690,7 @@ def test_gradient_state_dict_round_trip():
     teacher.update(gradient_episodes(teacher, 60, success=True))
     again = GRADIENTGoalProposer([-4.0, -4.0], [12.0, 12.0], torch.zeros(100, 2), torch.zeros(100, 2))
     again.load_state_dict(teacher.state_dict())
-    assert int(again.stage) == 1 and int(again._test_count) == 10 and int(again.stage_steps) == 200
+    assert int(again.stage) == 1 and int(again._test_count) == 10 and int(again.stage_steps) == 1000
     torch.testing.assert_close(again.stage_goals(), teacher.stage_goals())
 
 

@@ -16,8 +16,9 @@ repository's defaults (``PeideHuang/gradient``, the code the DiCuRL paper ran), 
    approaches, so the library computes it directly, once, from one plan.
 2. **goals**: a support point drawn by its weight, plus ``N(0, 0.1^2)``, clipped to the box.
 3. **the stage test**: the stage advances when the mean return of its recent episodes, in
-   the GRADIENT maze's reward (``+1`` on reaching the goal, ``-0.01`` per other step, rebuilt
-   from each episode's success and length), is at least ``0.5``, or after ``100,000`` env
+   the GRADIENT maze's reward (``+1`` on reaching the goal, ``-0.01`` per step before it, rebuilt
+   from each episode's sparse return: the steps before its first success, so residual goals
+   after it do not count), is at least ``0.5``, or after ``100,000`` env
    steps on the stage. The last stage (``nu``) trains to the end. Unlike the repository, which
    tests on 8 extra stochastic rollouts on the stage every 4,960 steps, the test reads the
    stage's own training episodes, ``test_every`` (50, about 5,000 steps) at a time: no extra
@@ -74,16 +75,17 @@ def wasserstein_geodesic(source: Tensor, target: Tensor) -> tuple[Tensor, Tensor
     return source[rows].float(), target[cols].float(), weights / weights.sum()
 
 
-def gradient_maze_return(success: Tensor, lengths: Tensor) -> Tensor:
-    """Episode returns in the GRADIENT maze's reward: ``+1`` on reaching, ``-0.01`` a step otherwise.
+def gradient_maze_return(success: Tensor, sparse_returns: Tensor) -> Tensor:
+    """Episode returns in the GRADIENT maze's reward, ``+1`` on reaching and ``-0.01`` for each
+    step before, from the sparse returns ``-(steps before the first success)`` (``-T`` if none).
 
     Examples:
         >>> import torch
-        >>> gradient_maze_return(torch.tensor([True, False]), torch.tensor([11, 100])).tolist()
+        >>> gradient_maze_return(torch.tensor([True, False]), torch.tensor([-10.0, -100.0])).tolist()
         [0.8999999761581421, -1.0]
     """
-    lengths = lengths.float()
-    return torch.where(success, 1.0 - 0.01 * (lengths - 1), -0.01 * lengths)
+    steps_before = -sparse_returns.float()
+    return torch.where(success, 1.0 - 0.01 * steps_before, -0.01 * steps_before)
 
 
 class GRADIENTGoalProposer(GoalProposer):
@@ -177,7 +179,7 @@ class GRADIENTGoalProposer(GoalProposer):
     def update(self, feedback: EpisodeFeedback) -> dict[str, float]:
         """Runs the stage test on the finished episodes (step 3 of the module docstring)."""
         stats: dict[str, float] = {}
-        returns = gradient_maze_return(feedback.success.cpu(), feedback.lengths.cpu())
+        returns = gradient_maze_return(feedback.success.cpu(), feedback.returns.cpu())
         for ret, length in zip(returns.tolist(), feedback.lengths.tolist()):
             if int(self.stage) == self.stages:
                 break  # the target: trains to the end
