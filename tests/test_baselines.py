@@ -862,6 +862,19 @@ def test_outpace_draws_again_where_the_goal_is_already_achieved():
     assert (teacher.propose(torch.zeros(500, 2)) == 0.0).all(-1).float().mean() > 0.4  # no achieved goal: no check
 
 
+def test_outpace_residual_walk_chooses_uncertain_candidates():
+    torch.manual_seed(0)
+    teacher = outpace_teacher()
+    candidates = torch.cat([visited(5), torch.tensor([[-7.0, 7.0]]).expand(5, 2)])[None].expand(300, -1, -1)
+    assert (teacher.choose_residual_goal(candidates) == candidates[:, 0]).all()  # untrained: the first draw
+    teacher.refresh(OutpaceContext([line([-6.0, 6.0])]))
+    chosen = teacher.choose_residual_goal(candidates)
+    assert chosen.shape == (300, 2) and (chosen == torch.tensor([-7.0, 7.0])).all(-1).all()  # p_NML >= 0.4 only
+    only_visited = visited(10)[None].expand(300, -1, -1)  # none qualifies: the bound is lowered
+    chosen = teacher.choose_residual_goal(only_visited)
+    assert len({tuple(g) for g in chosen.tolist()}) > 1  # still a softmax draw, not one argmax
+
+
 def test_outpace_state_dict_round_trip():
     torch.manual_seed(0)
     teacher = outpace_teacher()
@@ -883,6 +896,16 @@ def test_outpace_refuses_a_refresh_without_the_aim_potential():
     ctx.aim_potential = None
     with pytest.raises(ValueError, match="OUTPACE needs the AIM potential"):
         outpace_teacher().refresh(ctx)
+
+
+def test_the_nml_residual_walk_is_outpaces_and_reaches_the_transform(tiny_config):
+    from torchrl_dicurl.trainers import build_run, compose_config
+
+    with pytest.raises(ValueError, match="residual_goal_choice=nml is OUTPACE's residual walk"):
+        compose_config("train_dicurl", ["method=uniform", "curriculum.residual_goal_choice=nml"])
+    run = build_run(tiny_config("method=outpace", "curriculum.residual_goal_choice=nml"))
+    residual = run.train_env.transform[-1]
+    assert residual.choose_fn == run.proposer.choose_residual_goal and residual.candidates == 10
 
 
 @pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])

@@ -81,7 +81,23 @@ def test_new_goals_stay_inside_the_goal_box():
     assert goals.min() >= -5.0 and goals.max() <= 5.0
 
 
-@pytest.mark.parametrize("kwargs, match", [({"noise": -1.0}, "noise"), ({"every": 0}, "every")])
+def test_a_choose_fn_picks_the_goal_among_the_candidates():
+    seen = []
+
+    def rightmost(candidates):  # (*B, K, d) -> (*B, d)
+        seen.append(candidates)
+        return candidates.gather(-2, candidates[..., :1].argmax(-2, keepdim=True).expand_as(candidates[..., :1, :])).squeeze(-2)
+
+    env = make_residual_env(noise=1.0, every=1, choose_fn=rightmost, candidates=7)
+    td = rollout(env, 4)
+    assert seen and all(c.shape[-2:] == (7, 2) for c in seen)
+    assert all((c - td["next", "achieved_goal"][0]).abs().max() <= 1.0 for c in seen)  # around the agent
+    goals = td["next", "desired_goal"]
+    assert (goals[:, 0] > 0.5).all()  # the rightmost of 7 draws in [-1, 1]: above 0.5 with probability 1 - 0.75^7
+
+
+@pytest.mark.parametrize("kwargs, match", [({"noise": -1.0}, "noise"), ({"every": 0}, "every"),
+                                           ({"candidates": 0}, "candidates")])
 def test_bad_arguments_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ResidualGoalTransform(-5.0, 5.0, **kwargs)

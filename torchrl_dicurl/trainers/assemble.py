@@ -361,6 +361,7 @@ def _residual_goals(
     return ResidualGoalTransform(
         task.gym.goal_low, task.gym.goal_high, noise=c.residual_goal_noise, every=c.residual_goal_every,
         centre_fn=diffusion_centre if diffusion is not None else None,
+        choose_fn=teacher.choose_residual_goal if c.residual_goal_choice == "nml" else None,
     )
 
 

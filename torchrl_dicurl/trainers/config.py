@@ -55,6 +55,9 @@ PLAIN_SAC_SETTINGS = {"agent.reward": "sparse", "agent.her_ratio": 0.0, "curricu
 CURRICULUM_AIM_GOALS = {"pursued": "desired_goal", "task": "task_goal"}
 """``curriculum.aim_goal`` -> the replay key ``DiffusionGoalLoss`` reads the AIM term's goal from."""
 
+RESIDUAL_GOAL_CHOICES = ("uniform", "nml")
+"""``curriculum.residual_goal_choice``: one uniform residual goal, or OUTPACE's choice among 10 by ``p_NML``."""
+
 AGENTS = ("sac", "ddpg")
 EVAL_SUCCESS = ("any", "final")
 
@@ -184,6 +187,8 @@ class CurriculumConfig:
         residual_goals: the authors' residual goals (from OUTPACE; not in the paper): a reached
             training goal is replaced by one within ``residual_goal_noise`` of where the agent
             stands, redrawn every ``residual_goal_every`` steps, and the episode runs on.
+        residual_goal_choice: ``"uniform"`` (one draw) or ``"nml"`` (OUTPACE's residual walk:
+            the choice among 10 draws by its classifier's ``p_NML``; ``method=outpace`` only).
     """
 
     every_episodes: int = 25
@@ -225,6 +230,7 @@ class CurriculumConfig:
     residual_goals: bool = True
     residual_goal_noise: float = 2.5
     residual_goal_every: int = 10
+    residual_goal_choice: str = "uniform"
 
 
 @dataclass
@@ -396,6 +402,11 @@ def validate(cfg: TrainConfig) -> None:
         if wrong:
             errors.append(f"method=plain_sac is SAC with {PLAIN_SAC_SETTINGS} (paper Fig. 5), got {', '.join(wrong)}: "
                           "use preset=plain_sac, or method=sac for SAC with the maze recipe")
+    if cfg.curriculum.residual_goal_choice not in RESIDUAL_GOAL_CHOICES:
+        errors.append(f"curriculum.residual_goal_choice must be one of {RESIDUAL_GOAL_CHOICES}, "
+                      f"got {cfg.curriculum.residual_goal_choice!r}")
+    elif cfg.curriculum.residual_goal_choice == "nml" and cfg.method != "outpace":
+        errors.append("curriculum.residual_goal_choice=nml is OUTPACE's residual walk: it needs method=outpace")
     if cfg.method == "hgg" and cfg.agent.algorithm != "ddpg":
         errors.append("method=hgg values trajectories with DDPG's critic: use agent=ddpg_her (train_fetch.py)")
     if cfg.env.is_fetch and cfg.curriculum.residual_goals:

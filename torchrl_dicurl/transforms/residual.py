@@ -28,6 +28,7 @@ logger = logging.getLogger(__name__)
 __all__ = ["ResidualGoalTransform"]
 
 CentreFn = Callable[[TensorDictBase], Tensor]
+ChooseFn = Callable[[Tensor], Tensor]
 
 
 class ResidualGoalTransform(KeyedTransform):
@@ -41,7 +42,8 @@ class ResidualGoalTransform(KeyedTransform):
     * once the goal is reached, the episode is in residual mode (``residual_goal`` True);
     * in residual mode a new goal ``centre_fn(next) + U(-noise, noise)``, clipped to
       ``[goal_low, goal_high]``, replaces the goal when it is reached or when it is
-      ``every`` steps old (``goal_age``).
+      ``every`` steps old (``goal_age``); with a ``choose_fn``, ``candidates`` such goals are
+      drawn and ``choose_fn`` picks one (OUTPACE's residual walk).
 
     Both flags are observations (and state, so batched envs pass them to their workers);
     a reset clears them. The transition that reaches a goal keeps that goal at its root, so
@@ -57,6 +59,9 @@ class ResidualGoalTransform(KeyedTransform):
         every: steps after which an unreached residual goal is replaced. Defaults to 10.
         centre_fn: ``next tensordict -> (*B, d)`` centre of new goals; defaults to the
             achieved goal. DiCuRL passes its diffusion model's goal for the current state.
+        choose_fn: ``(*B, candidates, d) -> (*B, d)``, one goal among each env's candidates;
+            ``None`` (default): the one draw.
+        candidates: draws ``choose_fn`` chooses from. Defaults to 10 (OUTPACE).
         desired_goal_key, achieved_goal_key, success_key: keys read and written
             (:meth:`set_keys` also changes ``residual`` and ``goal_age``).
 
@@ -106,6 +111,8 @@ class ResidualGoalTransform(KeyedTransform):
         noise: float = 2.5,
         every: int = 10,
         centre_fn: CentreFn | None = None,
+        choose_fn: ChooseFn | None = None,
+        candidates: int = 10,
         desired_goal_key: NestedKey = "desired_goal",
         achieved_goal_key: NestedKey = "achieved_goal",
         success_key: NestedKey = "is_success",
@@ -115,6 +122,8 @@ class ResidualGoalTransform(KeyedTransform):
             raise ValueError(f"noise must be >= 0, got {noise}.")
         if every < 1:
             raise ValueError(f"every must be >= 1, got {every}.")
+        if candidates < 1:
+            raise ValueError(f"candidates must be >= 1, got {candidates}.")
         goal_dim = max(torch.as_tensor(goal_low).numel(), torch.as_tensor(goal_high).numel())
         low, high = goal_bounds(goal_low, goal_high, goal_dim)
         self.register_buffer("goal_low", low)
@@ -122,6 +131,8 @@ class ResidualGoalTransform(KeyedTransform):
         self.noise = float(noise)
         self.every = int(every)
         self.centre_fn = centre_fn
+        self.choose_fn = choose_fn
+        self.candidates = int(candidates)
         self.set_keys(desired_goal=desired_goal_key, achieved_goal=achieved_goal_key, success=success_key)
 
     def _keys_changed(self) -> None:
@@ -158,9 +169,12 @@ class ResidualGoalTransform(KeyedTransform):
             centre = next_tensordict.get(self._keys.achieved_goal)
         else:
             centre = self.centre_fn(next_tensordict)
+        if self.choose_fn is not None:
+            centre = centre.unsqueeze(-2).expand(*centre.shape[:-1], self.candidates, centre.shape[-1])
         offset = (2 * torch.rand_like(centre) - 1) * self.noise
         low, high = self.goal_low.to(centre), self.goal_high.to(centre)
-        return torch.clamp(centre + offset, min=low, max=high)
+        goals = torch.clamp(centre + offset, min=low, max=high)
+        return goals if self.choose_fn is None else self.choose_fn(goals)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         """Adds the ``residual_goal`` flag and the ``goal_age`` counter."""
@@ -184,4 +198,5 @@ class ResidualGoalTransform(KeyedTransform):
         raise NotImplementedError(f"{type(self).__name__} only works inside an env (TransformedEnv).")
 
     def extra_repr(self) -> str:
-        return f"noise={self.noise}, every={self.every}, centre_fn={self.centre_fn is not None}"
+        return (f"noise={self.noise}, every={self.every}, centre_fn={self.centre_fn is not None}, "
+                f"choose_fn={self.choose_fn is not None}")

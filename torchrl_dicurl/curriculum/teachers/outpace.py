@@ -23,9 +23,11 @@ the box, and draws again (up to 10 times) where the goal is already achieved at 
 ``gamma = 0.99`` and ``L = 50`` the AIM term weighs about 0.002 x ``D``: the uncertainty term
 decides and the temporal distance breaks ties, as in the reference.
 
-Not built: OUTPACE's residual random walk chooses each new goal among 10 candidates by
-``p_NML`` (here the recipe's residual goals, the same for every teacher, draw one uniformly), and
-the 20 % share of random-walk transitions in SAC batches.
+OUTPACE's residual random walk chooses each new residual goal among 10 candidates by ``p_NML``
+(:meth:`~OUTPACEGoalProposer.choose_residual_goal`); the recipes use it with
+``curriculum.residual_goal_choice=nml`` (by default every teacher's residual goals are one uniform
+draw, so that teachers differ in their curriculum goals only). Not built: the 20 % share of
+random-walk transitions in SAC batches.
 """
 from __future__ import annotations
 
@@ -41,6 +43,9 @@ from torchrl_dicurl.modules.meta_nml import MetaNMLClassifier
 logger = logging.getLogger(__name__)
 
 __all__ = ["OUTPACEGoalProposer", "outpace_cost", "scored_steps"]
+
+RESIDUAL_BOUND, RESIDUAL_BOUND_STEP, RESIDUAL_TEMPERATURE = 0.4, 0.02, 0.1
+"""The residual walk's choice: ``p_NML`` at least 0.4 (lowered by 0.02 until one qualifies), ``softmax(p / 0.1)``."""
 
 
 def scored_steps(length: int, stride: int = 4) -> Tensor:
@@ -170,6 +175,23 @@ class OUTPACEGoalProposer(PoolGoalProposer):
                 break
             goals[achieved], ids[achieved] = super().propose_with_ids(task_goal[achieved], achieved_goal[achieved])
         return goals, ids
+
+    @torch.no_grad()
+    def choose_residual_goal(self, candidates: Tensor) -> Tensor:
+        """OUTPACE's residual walk: one of each row's candidates ``(*B, K, d)``, drawn with
+        probability ``softmax(p_NML / 0.1)`` among those with ``p_NML >= 0.4`` (the bound lowered
+        by 0.02 until one qualifies); the first candidate before the classifier is trained."""
+        *batch, k, d = candidates.shape
+        flat = candidates.reshape(-1, k, d)
+        if not int(self.classifier.fits):
+            return flat[:, 0].reshape(*batch, d)  # the candidates are i.i.d.: a uniform pick
+        p = self.classifier.nml_probability(flat.reshape(-1, d)).reshape(-1, k).to(flat)
+        best = p.max(-1, keepdim=True).values
+        lowered = torch.ceil(((RESIDUAL_BOUND - best) / RESIDUAL_BOUND_STEP - 1e-6).clamp(min=0))
+        qualifies = (p >= RESIDUAL_BOUND - RESIDUAL_BOUND_STEP * lowered) | (p == best)
+        weights = torch.softmax(torch.where(qualifies, p / RESIDUAL_TEMPERATURE, -torch.inf), dim=-1)
+        picks = torch.multinomial(weights, 1).squeeze(-1)
+        return flat[torch.arange(len(flat)), picks].reshape(*batch, d)
 
     # ------------------------------------------------------------------ training side
     def ready(self, ctx: RefreshContext) -> bool:
