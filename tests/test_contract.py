@@ -278,6 +278,19 @@ def test_hook_refuses_a_teacher_that_needs_values_without_the_agent_loss():
         hook_for(ValueTeacher())
 
 
+class AIMTeacher(RecordingTeacher):
+    needs_aim_potential = True
+
+
+def test_hook_refuses_a_teacher_that_reads_the_aim_potential_without_it():
+    from torchrl_dicurl.modules import AIMPotential
+
+    with pytest.raises(ValueError, match="AIMTeacher reads the AIM potential: give CurriculumHook the aim_potential"):
+        hook_for(AIMTeacher())
+    potential = AIMPotential(2)
+    assert hook_for(AIMTeacher(), aim_potential=potential).context().aim_potential is potential
+
+
 def test_hook_adds_the_agents_values_for_a_teacher_that_needs_them(sac_loss):
     teacher = ValueTeacher()
     hook_for(teacher, agent_loss=sac_loss).extend(batch([False, True, False, True]))

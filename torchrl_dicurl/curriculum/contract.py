@@ -105,6 +105,8 @@ class GoalProposer(nn.Module, metaclass=abc.ABCMeta):
             the teacher never refreshes.
         needs_values: the hook adds the agent's value estimates to the feedback.
         needs_observations: the feedback carries every step's observation (``observations``).
+        needs_aim_potential: the refreshes read the AIM potential (``RefreshContext.aim_potential``);
+            the recipes then train one whatever the agent's reward.
 
     Examples:
         >>> import torch
@@ -122,6 +124,7 @@ class GoalProposer(nn.Module, metaclass=abc.ABCMeta):
     refresh_every: int | None = None
     needs_values: ClassVar[bool] = False
     needs_observations: ClassVar[bool] = False
+    needs_aim_potential: ClassVar[bool] = False
 
     @abc.abstractmethod
     def propose(self, task_goal: Tensor, achieved_goal: Tensor | None = None) -> Tensor:

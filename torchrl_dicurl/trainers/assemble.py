@@ -484,7 +484,9 @@ def build_run(cfg: TrainConfig) -> Run:
     teacher = METHOD_TEACHERS[cfg.method](cfg, task, diffusion).to(cfg.device)
     train_env, curriculum = make_train_env(cfg, task, teacher, diffusion)
     agent = AGENT_BUILDERS[cfg.agent.algorithm](cfg, task, train_env)
-    aim_loss = make_aim_loss(cfg, task) if cfg.uses_aim else None
+    # the AIM potential trains for the reward, DiCuRL's Eq. 11, or a teacher that reads it (OUTPACE)
+    uses_aim = cfg.agent.reward == "aim" or cfg.uses_diffusion or teacher.needs_aim_potential
+    aim_loss = make_aim_loss(cfg, task) if uses_aim else None
     replay_buffer = make_replay_buffer(cfg, task, aim_loss)
     collector = Collector(
         train_env, agent.policy, frames_per_batch=cfg.agent.frames_per_batch,

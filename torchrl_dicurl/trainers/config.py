@@ -296,12 +296,6 @@ class TrainConfig:
         """Whether the teacher is DiCuRL's (a goal diffusion model and the AIM potential)."""
         return self.method in ("dicurl", "dicurl_st")
 
-    @property
-    def uses_aim(self) -> bool:
-        """Whether the run trains the AIM potential: for the reward, or for a teacher that reads
-        it (DiCuRL's Eq. 11, OUTPACE's temporal distance)."""
-        return self.agent.reward == "aim" or self.uses_diffusion or self.method == "outpace"
-
     def to_dict(self) -> dict[str, Any]:
         """The settings as plain nested dicts (``summary.json``'s ``config``)."""
         return dataclasses.asdict(self)

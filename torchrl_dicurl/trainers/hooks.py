@@ -130,6 +130,8 @@ class CurriculumHook(TrainerHookBase):
     ) -> None:
         if teacher.needs_values and agent_loss is None:
             raise ValueError(f"{type(teacher).__name__} needs value estimates: give CurriculumHook the agent_loss")
+        if teacher.needs_aim_potential and aim_potential is None:
+            raise ValueError(f"{type(teacher).__name__} reads the AIM potential: give CurriculumHook the aim_potential")
         self.teacher = teacher
         self.replay_buffer = replay_buffer
         self.pool = pool

@@ -116,6 +116,7 @@ class OUTPACEGoalProposer(PoolGoalProposer):
     """
 
     achieved_goal_key = "achieved_goal"
+    needs_aim_potential = True
 
     def __init__(
         self,
