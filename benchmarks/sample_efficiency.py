@@ -84,6 +84,7 @@ METHOD_LABELS = {
     "ddpg_her": "DDPG + HER (Fetch)", "hgg": "HGG + DDPG (Fetch)",
     "uniform": "uniform goals (SAC + HER + AIM)", "alp_gmm": "ALP-GMM", "acl": "ACL", "currot": "CURROT", "plr": "PLR",
     "goal_gan": "GoalGAN", "vds": "VDS", "gradient": "GRADIENT", "outpace": "OUTPACE",
+    "sb3_ddpg_her": "SB3 DDPG + HER (peer: the HER paper's values)", "sb3_tqc_her": "SB3 TQC + HER (peer: rl-zoo3)",
 }
 
 NOT_RUN = "—"
