@@ -108,6 +108,31 @@ def test_trajectory_pool_keeps_only_episodes_whose_object_moved():
         TrajectoryPool(min_displacement=-1.0)
 
 
+def test_pool_min_state_std_keeps_only_episodes_that_vary():
+    def batch(path, done):  # (x, y) achieved goals, one row per step
+        ag = torch.tensor(path)
+        return TensorDict({"observation": ag.clone(), "achieved_goal": ag,
+                           "next": {"achieved_goal": ag.clone(), "done": flags(done)}}, [len(done)])
+
+    pool = TrajectoryPool(capacity=5, min_state_std=3.0)
+    # episode 1 stays near its start (std about 0.6); episode 2 sweeps x from 0 to 10 (std 5),
+    # split across two batches; episode 3 is one step (no spread)
+    pool.extend(batch([[0.0, 0.0], [1.0, 0.5], [0.0, 1.0], [0.0, 0.0], [5.0, 0.0]],
+                      [False, False, True, False, False]))
+    restored = TrajectoryPool(capacity=5, min_state_std=3.0)
+    restored.load_state_dict(pool.state_dict())
+    for p in (pool, restored):
+        p.extend(batch([[10.0, 0.0], [3.0, 3.0]], [True, True]))
+        assert p.episodes_finished == 3
+        assert [ep["achieved_goal"][:, 0].tolist() for ep in p.episodes] == [[0.0, 5.0, 10.0]]
+    for threshold, kept in ((4.9, 1), (5.1, 0)):  # the sweep's std is 5.0
+        strict = TrajectoryPool(capacity=5, min_state_std=threshold)
+        strict.extend(batch([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]], [False, False, True]))
+        assert len(strict) == kept
+    with pytest.raises(ValueError, match="min_state_std"):
+        TrajectoryPool(min_state_std=-1.0)
+
+
 def test_trajectory_pool_repeats_a_small_pool_up_to_capacity_for_the_matching():
     pool = TrajectoryPool(capacity=5, state_key="achieved_goal", repeat_to_capacity=True)
     goals = torch.tensor([[0.0, 0.0], [0.0, 1.0], [0.0, 0.0], [2.0, 0.0]])  # two episodes: up, then right

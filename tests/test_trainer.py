@@ -458,3 +458,12 @@ def test_foreach_soft_update_is_torchrls_soft_update():
     torch.testing.assert_close(ours, loss.target_qvalue_network_params.clone(), rtol=0, atol=1e-6)
     expected = before.apply(lambda t, s: t + 0.1 * (s - t), loss.qvalue_network_params.detach())
     torch.testing.assert_close(ours, expected, rtol=0, atol=1e-6)
+
+
+def test_the_pool_filters_reach_the_curriculum_hooks_pool(tiny_config):
+    from torchrl_dicurl.trainers.hooks import CurriculumHook
+
+    run = build_run(tiny_config("curriculum.pool_min_state_std=3.0", "curriculum.pool_min_displacement=0.2"))
+    hooks = [m for m in vars(run.trainer)["_modules"].values() if isinstance(m, CurriculumHook)]
+    assert len(hooks) == 1
+    assert (hooks[0].pool.min_state_std, hooks[0].pool.min_displacement) == (3.0, 0.2)

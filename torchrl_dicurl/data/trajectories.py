@@ -33,7 +33,12 @@ class TrajectoryPool:
             this between their first and last step (HGG's and the authors' Fetch code: an
             object that was not touched, 0.01 m, teaches the curriculum nothing). Every
             finished episode still counts in ``episodes_finished``. Defaults to 0: keep all.
-        displacement_key: the key whose motion ``min_displacement`` measures.
+        displacement_key: the key whose motion ``min_displacement`` and ``min_state_std``
+            measure (the achieved goal: the agent's or the object's position).
+        min_state_std: keep only episodes along which ``displacement_key`` varies, by its
+            standard deviation over the episode's steps, by more than this in at least one
+            coordinate (the authors' maze code keeps trajectories "whose states vary by std >
+            3"; which statistic they take is our reading). Defaults to 0: keep all.
         repeat_to_capacity: while fewer than ``capacity`` episodes are pooled,
             :meth:`padded_states` repeats them, in order, up to ``capacity`` (HGG's
             ``pad()``, also in the authors' Fetch code): a matching of ``K`` tasks then
@@ -66,16 +71,20 @@ class TrajectoryPool:
         min_displacement: float = 0.0,
         displacement_key: NestedKey = "achieved_goal",
         repeat_to_capacity: bool = False,
+        min_state_std: float = 0.0,
     ) -> None:
         if capacity <= 0:
             raise ValueError(f"capacity must be positive, got {capacity}")
-        if min_displacement < 0:
-            raise ValueError(f"min_displacement must be >= 0, got {min_displacement}")
+        for name, value in (("min_displacement", min_displacement), ("min_state_std", min_state_std)):
+            if not value >= 0:
+                raise ValueError(f"{name} must be >= 0, got {value}")
         self.capacity = capacity
         self.state_key = state_key
-        self.keys = (state_key, *(k for k in extra_keys if k != state_key))
+        spread_keys = (displacement_key,) if min_state_std else ()
+        self.keys = tuple(dict.fromkeys((state_key, *extra_keys, *spread_keys)))
         self.done_key = done_key
         self.min_displacement = min_displacement
+        self.min_state_std = min_state_std
         self.displacement_key = displacement_key
         self.repeat_to_capacity = repeat_to_capacity
         # one dict per pooled episode: key -> (T, *shape)
@@ -115,8 +124,11 @@ class TrajectoryPool:
         for end in (done.nonzero().flatten() + 1).tolist():
             pieces = self._open.pop(env_index, []) + [_slice(states, start, end)]
             first = self._open_start.pop(env_index, None)
-            if positions is None or self._moved(positions[0][start] if first is None else first, positions[1][end - 1]):
-                self.episodes.append({key: torch.cat([p[key] for p in pieces]) for key in self.keys})
+            episode = {key: torch.cat([p[key] for p in pieces]) for key in self.keys}
+            moved = positions is None or self._moved(positions[0][start] if first is None else first,
+                                                     positions[1][end - 1])
+            if moved and self._varied(episode):
+                self.episodes.append(episode)
             self.episodes_finished += 1
             start = end
         if start < len(done):
@@ -126,6 +138,12 @@ class TrajectoryPool:
 
     def _moved(self, first: torch.Tensor, last: torch.Tensor) -> bool:
         return bool((last - first).norm() > self.min_displacement)
+
+    def _varied(self, episode: dict[NestedKey, torch.Tensor]) -> bool:
+        if not self.min_state_std:
+            return True
+        path = episode[self.displacement_key].float()
+        return len(path) > 1 and bool((path.std(dim=0) > self.min_state_std).any())
 
     def padded_states(self, key: NestedKey | None = None) -> torch.Tensor:
         """States (``key``: another kept key) of the pooled episodes as ``(M, T_max, dim)``.

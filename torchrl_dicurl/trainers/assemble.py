@@ -521,7 +521,7 @@ def _curriculum_hook(cfg: TrainConfig, task: Task, teacher: GoalProposer, replay
     """The teacher's hook: the trajectory pool, episode feedback and the refresh schedule."""
     c = cfg.curriculum
     pool = TrajectoryPool(c.pool_trajectories, extra_keys=("achieved_goal",), min_displacement=c.pool_min_displacement,
-                          repeat_to_capacity=c.pool_repeat_to_capacity)
+                          min_state_std=c.pool_min_state_std, repeat_to_capacity=c.pool_repeat_to_capacity)
     return CurriculumHook(teacher, replay_buffer, pool, task.desired_goals, initial_goal_sampler=task.initial_goal_sampler,
                           agent_loss=agent_loss, aim_potential=None if aim_loss is None else aim_loss.potential,
                           feedback=EpisodeFeedbackTracker(gamma=cfg.agent.gamma),

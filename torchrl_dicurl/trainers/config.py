@@ -154,6 +154,8 @@ class CurriculumConfig:
             (authors: 300 and 700).
         pool_trajectories: finished episodes the pool keeps (authors: 700; HGG: 1,000).
         pool_min_displacement: pool only episodes whose achieved goal moved by more (Fetch: 1 cm).
+        pool_min_state_std: pool only episodes whose achieved goal varies by a std above this in
+            some coordinate (the authors' maze filter, "std > 3"; 0: off, ours).
         pool_repeat_to_capacity: HGG's ``pad()`` of a small pool.
         n_desired_goals: ``K``, desired goals matched per refresh (authors: 100; HGG: 50).
         goal_noise: std of the noise added to picked pool goals (authors: 0.5; Fetch: 0).
@@ -196,6 +198,7 @@ class CurriculumConfig:
     batch_size: int = 700
     pool_trajectories: int = 700
     pool_min_displacement: float = 0.0
+    pool_min_state_std: float = 0.0
     pool_repeat_to_capacity: bool = False
     n_desired_goals: int = 100
     goal_noise: float = 0.5
@@ -366,7 +369,8 @@ def _non_negative(cfg: TrainConfig) -> dict[str, float]:
         "stop_margin_steps": cfg.stop_margin_steps,
         "agent.init_random_steps": a.init_random_steps, "agent.noise_std": a.noise_std, "agent.action_l2": a.action_l2,
         "curriculum.iterations": c.iterations, "curriculum.goal_noise": c.goal_noise,
-        "curriculum.pool_min_displacement": c.pool_min_displacement, "curriculum.start_weight": c.start_weight,
+        "curriculum.pool_min_displacement": c.pool_min_displacement, "curriculum.pool_min_state_std": c.pool_min_state_std,
+        "curriculum.start_weight": c.start_weight,
         "curriculum.xi_d": c.xi_d, "curriculum.xi_q": c.xi_q, "curriculum.xi_r": c.xi_r, "curriculum.hgg_c": c.hgg_c,
         "curriculum.aim_iterations": c.aim_iterations, "curriculum.aim_lambda": c.aim_lambda,
         "curriculum.aim_buffer_capacity": c.aim_buffer_capacity, "curriculum.aim_goal_noise": c.aim_goal_noise,
