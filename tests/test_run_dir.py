@@ -7,10 +7,12 @@ import logging
 from pathlib import Path
 
 import pytest
+import torch
 
 from torchrl_dicurl.trainers import build_run, train
 from torchrl_dicurl.trainers.run_dir import RunDirError, VerifiedCheckpointRotation
-from torchrl_dicurl.trainers.runner import resume_if_possible
+from torchrl_dicurl.trainers.hooks import EpisodeInProgress
+from torchrl_dicurl.trainers.runner import resume_if_possible, train_run
 
 
 def _steps(output_dir: str) -> list[int]:
@@ -80,9 +82,37 @@ def test_staging_leftovers_of_interrupted_saves_are_removed(tiny_config):
     assert not leftover.exists()
 
 
-def test_a_resumed_run_ends_the_cut_episode_and_restores_the_envs_generators(tiny_config):
+def _metrics(output_dir) -> list[dict[str, str]]:
+    with (Path(output_dir) / "metrics.csv").open() as f:
+        return [{k: v for k, v in row.items() if k != "wall_clock_s"} for row in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])
+def test_a_run_stopped_mid_episode_and_resumed_is_the_uninterrupted_run(tiny_config, tmp_path, script):
+    def config(out, steps):  # 100-step maze episodes, 50-step Fetch ones: 150 cuts one
+        return tiny_config(f"output_dir={tmp_path / out}", f"total_steps={steps}", "checkpoint_every_steps=150",
+                           script=script)
+
+    whole = build_run(config("whole", 400))
+    train_run(whole)
+    train_run(build_run(config("resumed", 150)))
+    resumed = build_run(config("resumed", 400))
+    assert resume_if_possible(resumed) and resumed.trainer.collected_frames == 150
+    train_run(resumed)
+
+    assert _metrics(tmp_path / "resumed") == _metrics(tmp_path / "whole")  # every digit of every evaluation
+    stored, stored_whole = resumed.replay_buffer.storage[:400], whole.replay_buffer.storage[:400]
+    for key in ("observation", "action", "desired_goal", ("next", "done"), ("collector", "traj_ids")):
+        torch.testing.assert_close(stored.get(key), stored_whole.get(key))
+    for (name, p), (_, q) in zip(resumed.agent_loss.named_parameters(), whole.agent_loss.named_parameters()):
+        torch.testing.assert_close(p, q, msg=name)
+
+
+def test_a_resume_that_cannot_continue_the_episode_ends_it_and_restores_the_envs_generators(tiny_config, monkeypatch):
     from torchrl_dicurl.envs import gym_unwrapped
 
+    # an env without get_state / set_state
+    monkeypatch.setattr(EpisodeInProgress, "supported", property(lambda self: False))
     first = build_run(tiny_config("total_steps=150", "checkpoint_every_steps=150"))  # 100-step episodes
     first.trainer.train()  # the checkpoint at 150 cuts the second episode after 50 steps
     eval_rng = gym_unwrapped(first.eval_env).np_random.bit_generator.state

@@ -27,6 +27,7 @@ from gymnasium_robotics.envs.fetch.pick_and_place import MujocoFetchPickAndPlace
 from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
 
 from torchrl_dicurl.envs.registration import FETCH_GOAL_AREAS
+from torchrl_dicurl.envs.sim_state import get_sim_state, set_sim_state
 
 __all__ = [
     "FetchGoalAreaMixin",
@@ -169,6 +170,15 @@ class FetchGoalAreaMixin:
             self.goal = goal
             obs = self._get_obs()
         return obs, info
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """The episode's state (MuJoCo's, with the mocap gripper, and the goal), for a
+        checkpoint taken mid-episode."""
+        return get_sim_state(self.model, self.data, self.goal)
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Puts back a :meth:`get_state` (the next ``step`` goes on from it)."""
+        self.goal = self.validate_goal(set_sim_state(self.model, self.data, state))
 
     def validate_goal(self, goal: Any) -> np.ndarray:
         """``goal`` as a float64 ``(3,)`` array, or a ValueError saying what is wrong."""

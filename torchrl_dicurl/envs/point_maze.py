@@ -42,6 +42,7 @@ from gymnasium_robotics.core import GoalEnv
 
 from torchrl_dicurl.envs.layouts import AGENT_RADIUS, MazeSpec, get_maze
 from torchrl_dicurl.envs.mjcf import TIMESTEP, maze_to_mjcf
+from torchrl_dicurl.envs.sim_state import get_sim_state, set_sim_state
 
 __all__ = ["PointMazeEnv", "SUCCESS_DISTANCE"]
 
@@ -275,6 +276,15 @@ class PointMazeEnv(GoalEnv):
         self._write_state(qpos, qvel)
         obs = self._observation()
         return obs, self._info(obs)
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """The episode's state (MuJoCo's and the goal), for a checkpoint taken mid-episode."""
+        return get_sim_state(self.model, self.data, self._goal)
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Puts back a :meth:`get_state` (the next :meth:`step` goes on from it)."""
+        self._goal = self._validate_goal(set_sim_state(self.model, self.data, state))
+        self.model.site_pos[self._goal_site, :2] = self._goal
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
         """Turn, then move forward along the new heading; walls block the move."""

@@ -58,7 +58,7 @@ from torchrl_dicurl.trainers.builders import (
     make_trainer,
 )
 from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, TASK_GOAL_METHODS, TrainConfig, portable_config
-from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EnvRandomState, EvaluationHook, NormalizerHook
+from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EnvRandomState, EpisodeInProgress, EvaluationHook, NormalizerHook
 from torchrl_dicurl.trainers.run_dir import claim_output_dir
 from torchrl_dicurl.trainers.run_logger import EPISODES_TABLE, GOALS_TABLE, METRICS_TABLE
 from torchrl_dicurl.transforms import AIMRewardTransform, CurriculumGoalTransform, ResidualGoalTransform
@@ -512,6 +512,10 @@ def build_run(cfg: TrainConfig) -> Run:
     )
     register_algorithm2(trainer, hooks)
     EnvRandomState({"train": task.gym, "eval": gym_unwrapped(task.eval_env)}).register(trainer)
+    cuts = [replay_buffer.end_newest_episode, hooks.curriculum.drop_open_episodes]
+    if hooks.aim is not None:
+        cuts.append(hooks.aim.end_newest_episode)
+    EpisodeInProgress(collector, train_env.base_env._env, on_cut=cuts).register(trainer)  # loaded last
     return Run(cfg, trainer, train_env, task.eval_env, curriculum, teacher, agent.loss, replay_buffer,
                hooks.evaluation, output_dir / "checkpoints", diffusion, aim_loss, agent.normalizers)
 

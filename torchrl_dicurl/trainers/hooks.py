@@ -9,18 +9,20 @@ Each hook does one line of the algorithm and owns the optimiser it needs, so the
   (DiCuRL: Algorithm 1 + Eq. 11-12);
 - :class:`AIMHook`: Eq. 4, a few AIM-potential steps every K env steps;
 - :class:`EvaluationHook`: lines 15-21, test rollouts on the env's true desired goal;
-- :class:`NormalizerHook`: running observation/goal statistics for DDPG + HER.
+- :class:`NormalizerHook`: running observation/goal statistics for DDPG + HER;
+- :class:`EnvRandomState` and :class:`EpisodeInProgress`: what a checkpoint must hold
+  besides TorchRL's for a resumed run to be the run it continues.
 """
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import torch
 from torch import nn
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 from torchrl.objectives import LossModule
@@ -237,14 +239,16 @@ class CurriculumHook(TrainerHookBase):
             "episodes": self.episodes,
         }
 
+    def drop_open_episodes(self) -> None:
+        """Forgets the episodes still running (a resume that cannot continue them, see
+        :class:`EpisodeInProgress`): dropped, never joined to the next."""
+        self.pool.drop_open_episodes()
+        self.feedback.drop_open_episodes()
+
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.teacher.load_state_dict(state_dict["teacher"])
         self.pool.load_state_dict(state_dict["pool"])
         self.feedback.load_state_dict(state_dict["feedback"])
-        # the collector of a resumed run starts new episodes: the ones the checkpoint cut are
-        # dropped, never joined to the next
-        self.pool.drop_open_episodes()
-        self.feedback.drop_open_episodes()
         if self._period is not None:
             self._period.last = int(state_dict["last"])
         self.updates = int(state_dict["updates"])
@@ -295,6 +299,96 @@ class EnvRandomState(TrainerHookBase):
 
     def register(self, trainer: Trainer, name: str = "env_rng") -> None:
         trainer.register_module(name, self)
+
+
+class EpisodeInProgress(TrainerHookBase):
+    """Checkpoints the episode the collector is in, so that a resumed run goes on with it.
+
+    A checkpoint falls between two collected batches, where the collector carries the last
+    step's tensordict (after an auto-reset: the new episode's first observation and its
+    curriculum goal, drawn before the checkpoint) and the env holds the simulator's state.
+    Both are saved -- the carried tensordict, the env's ``get_state()`` (MuJoCo's state and
+    the goal), the ``TimeLimit``'s step count and the collector's trajectory counter -- and
+    put back on load, so the resumed collector steps on from there and collects what the
+    uninterrupted run would (torch's generators and the envs' are restored beside it,
+    :class:`EnvRandomState`); the open episodes of the trajectory pool and the feedback
+    tracker stay joined to it.
+
+    Where the env has no ``get_state`` (or the checkpoint none), the episode the checkpoint
+    cut is ended instead: ``on_cut`` callbacks (the replay buffer marks its newest
+    transition as an episode end, the curriculum hook drops its open episodes) run on load,
+    and the new collector starts a new episode.
+
+    Register it after every module whose state the cut callbacks change (the trainer loads
+    modules in registration order).
+
+    Args:
+        collector: the run's collector.
+        gym_env: the gymnasium env behind the training env, wrappers included (its
+            ``TimeLimit`` keeps the episode's step count).
+        on_cut: called on load when no episode state is restored.
+
+    Examples:
+        >>> from torchrl.collectors import Collector
+        >>> from torchrl_dicurl.envs import make_env
+        >>> env = make_env("PointUMaze", seed=0)
+        >>> collector = Collector(env, None, frames_per_batch=10, total_frames=-1)
+        >>> episode = EpisodeInProgress(collector, env.base_env._env)
+        >>> saved = episode.state_dict()
+        >>> step_count = saved["elapsed_steps"]
+        >>> _ = next(iter(collector))
+        >>> episode.load_state_dict(saved)  # back to where the state was taken
+        >>> episode.restored, episode.time_limit._elapsed_steps == step_count
+        (True, True)
+    """
+
+    def __init__(self, collector: Any, gym_env: Any, *, on_cut: Sequence[Callable[[], Any]] = ()) -> None:
+        self.collector = collector
+        self.env = gym_env.unwrapped
+        self.time_limit = _find_wrapper_with(gym_env, "_elapsed_steps")
+        self.on_cut = list(on_cut)
+        self.restored = False
+
+    @property
+    def supported(self) -> bool:
+        """Whether the env can save and restore its state mid-episode."""
+        return hasattr(self.env, "get_state") and hasattr(self.env, "set_state")
+
+    def state_dict(self) -> dict[str, Any]:
+        carrier = getattr(self.collector, "_carrier", None)
+        if not self.supported or carrier is None:
+            return {}
+        return {
+            # as plain tensors: the checkpoint writer stores nested dicts, not TensorDicts
+            "carrier": carrier.to_dict(),
+            "carrier_batch_size": list(carrier.batch_size),
+            "sim": self.env.get_state(),
+            "elapsed_steps": None if self.time_limit is None else self.time_limit._elapsed_steps,
+            "traj_pool": self.collector._traj_pool.state_dict(),
+        }
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.restored = bool(state_dict) and self.supported
+        if not self.restored:
+            for cut in self.on_cut:
+                cut()
+            return
+        self.env.set_state(state_dict["sim"])
+        if self.time_limit is not None:
+            self.time_limit._elapsed_steps = state_dict["elapsed_steps"]
+        self.collector._carrier = TensorDict(state_dict["carrier"], batch_size=state_dict["carrier_batch_size"]).clone()
+        self.collector._traj_pool.load_state_dict(state_dict["traj_pool"])
+
+    def register(self, trainer: Trainer, name: str = "episode_in_progress") -> None:
+        trainer.register_module(name, self)
+
+
+def _find_wrapper_with(env: Any, attribute: str) -> Any:
+    while env is not None:
+        if attribute in vars(env):
+            return env
+        env = getattr(env, "env", None)
+    return None
 
 
 class NormalizerHook(TrainerHookBase):
@@ -433,7 +527,12 @@ class AIMHook(TrainerHookBase):
         self._period.last = int(state_dict["last"])
         if self.fills_buffer:
             self.replay_buffer.load_state_dict(state_dict["replay_buffer"])
-            self.replay_buffer.end_newest_episode()  # a resumed collector starts a new episode
+
+    def end_newest_episode(self) -> None:
+        """Ends the episode its own buffer holds last (a resume that cannot continue it, see
+        :class:`EpisodeInProgress`)."""
+        if self.fills_buffer:
+            self.replay_buffer.end_newest_episode()
 
     def register(self, trainer: Trainer, name: str = "aim") -> None:
         self._trainer = trainer

@@ -91,7 +91,8 @@ def resume_if_possible(run: Run) -> bool:
     """Loads the newest whole checkpoint of the run's output dir; else starts the run clean.
 
     A damaged newest checkpoint is reported by name and the older one is used. The episode
-    the checkpoint cut is ended there (the resumed collector starts a new one). Starting
+    the checkpoint cut goes on where it was (:class:`~torchrl_dicurl.trainers.hooks.EpisodeInProgress`;
+    envs that cannot save their state end it there instead). Starting
     clean (no checkpoint yet, e.g. after a kill before the first one) empties the run's
     tables and removes a stale ``summary.json``, so no row of an earlier attempt remains.
 
@@ -109,8 +110,6 @@ def resume_if_possible(run: Run) -> bool:
             "rerun with resume=false to move this run aside and start over"
         )
     run.trainer.load_from_file(latest)
-    # the collector starts a new episode: the one the checkpoint cut ends here, never joined
-    run.replay_buffer.end_newest_episode()
     logger.info("resumed from %s at %d env steps", latest, run.trainer.collected_frames)
     return True
 
