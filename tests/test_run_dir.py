@@ -192,3 +192,17 @@ def test_a_table_deleted_under_a_running_logger_is_refused_not_restarted(tmp_pat
     with pytest.raises(RunDirError):
         logger.log_rows("metrics", [{"env_steps": 3000, "success_rate": 1.0}])
     logger.log_rows("curriculum_goals", [])  # nothing to write, nothing refused
+
+
+def test_a_checkpoint_written_before_episodes_were_checkpointed_still_resumes(tiny_config):
+    old = build_run(tiny_config("total_steps=150", "checkpoint_every_steps=150"))
+    # what the trainer registered before commit 14674bf
+    del old.trainer._modules["episode_in_progress"]
+    old.trainer.checkpoint._components.pop("trainer_module.episode_in_progress", None)
+    old.trainer.train()
+
+    resumed = build_run(tiny_config("total_steps=300", "checkpoint_every_steps=150"))
+    assert resume_if_possible(resumed) and resumed.trainer.collected_frames == 150
+    assert not resumed.episode.restored
+    cut = resumed.replay_buffer.storage.get(149)
+    assert cut["next", "truncated"].all() and cut["next", "done"].all()  # the cut episode is ended

@@ -129,6 +129,7 @@ class Run:
     diffusion: GoalDiffusion | None = None
     aim_loss: AIMLoss | None = None
     normalizers: tuple[RunningNormalizer, RunningNormalizer] | None = None
+    episode: EpisodeInProgress | None = None  # the checkpointed episode in progress
 
 
 def prepare_run(cfg: TrainConfig) -> Path:
@@ -515,9 +516,10 @@ def build_run(cfg: TrainConfig) -> Run:
     cuts = [replay_buffer.end_newest_episode, hooks.curriculum.drop_open_episodes]
     if hooks.aim is not None:
         cuts.append(hooks.aim.end_newest_episode)
-    EpisodeInProgress(collector, train_env.base_env._env, on_cut=cuts).register(trainer)  # loaded last
+    episode = EpisodeInProgress(collector, train_env.base_env._env, on_cut=cuts)
+    episode.register(trainer)  # loaded after the collector, buffers and hooks (name order)
     return Run(cfg, trainer, train_env, task.eval_env, curriculum, teacher, agent.loss, replay_buffer,
-               hooks.evaluation, output_dir / "checkpoints", diffusion, aim_loss, agent.normalizers)
+               hooks.evaluation, output_dir / "checkpoints", diffusion, aim_loss, agent.normalizers, episode)
 
 
 def _curriculum_hook(cfg: TrainConfig, task: Task, teacher: GoalProposer, replay_buffer: ReplayBuffer,

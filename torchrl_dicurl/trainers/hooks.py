@@ -319,8 +319,10 @@ class EpisodeInProgress(TrainerHookBase):
     transition as an episode end, the curriculum hook drops its open episodes) run on load,
     and the new collector starts a new episode.
 
-    Register it after every module whose state the cut callbacks change (the trainer loads
-    modules in registration order).
+    TorchRL's checkpoint loads its components in name order; this one's,
+    ``trainer_module.episode_in_progress``, comes after the collector's, the replay buffer's
+    and the ``aim`` and ``curriculum`` hooks', whose loaded state the carried step and the cut
+    callbacks replace.
 
     Args:
         collector: the run's collector.
@@ -380,6 +382,7 @@ class EpisodeInProgress(TrainerHookBase):
         self.collector._traj_pool.load_state_dict(state_dict["traj_pool"])
 
     def register(self, trainer: Trainer, name: str = "episode_in_progress") -> None:
+        # the name is a checkpoint component's (runner.load_checkpoint reads older checkpoints)
         trainer.register_module(name, self)
 
 

@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from torchrl.checkpoint import CheckpointError
 from torchrl.trainers import Trainer
 
 from torchrl_dicurl.trainers.assemble import Run, build_run
@@ -23,6 +24,9 @@ from torchrl_dicurl.trainers.config import TrainConfig, portable_config
 from torchrl_dicurl.trainers.run_dir import RunDirError, VerifiedCheckpointRotation
 from torchrl_dicurl.trainers.run_logger import EPISODES_TABLE, GOALS_TABLE, METRICS_TABLE
 from torchrl_dicurl.trainers.success import success_summary
+
+EPISODE_COMPONENT = "trainer_module.episode_in_progress"
+"""The checkpoint component of :class:`~torchrl_dicurl.trainers.hooks.EpisodeInProgress`."""
 
 logger = logging.getLogger(__name__)
 
@@ -109,9 +113,28 @@ def resume_if_possible(run: Run) -> bool:
             f"no checkpoint in {run.checkpoint_dir} is whole (see the errors above); "
             "rerun with resume=false to move this run aside and start over"
         )
-    run.trainer.load_from_file(latest)
+    load_checkpoint(run, latest)
     logger.info("resumed from %s at %d env steps", latest, run.trainer.collected_frames)
     return True
+
+
+def load_checkpoint(run: Run, path: Path) -> None:
+    """Loads one checkpoint into the run, also one written before episodes were checkpointed.
+
+    Those (before commit 14674bf) lack the ``episode_in_progress`` component: they are loaded
+    without it, and the episode they cut is ended (:class:`~torchrl_dicurl.trainers.hooks.EpisodeInProgress`).
+
+    Raises:
+        CheckpointError: the checkpoint lacks any other component, or does not fit the run.
+    """
+    try:
+        run.trainer.load_from_file(path)
+    except CheckpointError as error:
+        missing = set(error.result.missing) if error.result is not None else set()
+        if run.episode is None or missing != {EPISODE_COMPONENT} or error.result.incompatible:
+            raise
+        run.trainer.load_from_file(path, strict="ignore")
+        run.episode.load_state_dict({})
 
 
 def _start_clean(run: Run) -> None:

@@ -19,6 +19,7 @@ from typing import Any
 from torchrl_dicurl.trainers.assemble import Run, build_run
 from torchrl_dicurl.trainers.config import AgentConfig, CurriculumConfig, EnvConfig, TrainConfig
 from torchrl_dicurl.trainers.run_dir import VerifiedCheckpointRotation
+from torchrl_dicurl.trainers.runner import load_checkpoint
 
 logger = logging.getLogger(__name__)
 
@@ -189,7 +190,7 @@ def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[Run]:
     with tempfile.TemporaryDirectory(prefix="dicurl-viz-") as scratch:
         cfg = _config(summary, scratch, device)
         run = build_run(cfg)
-        run.trainer.load_from_file(checkpoint)
+        load_checkpoint(run, checkpoint)
         logger.info("loaded %s at %d env steps", checkpoint, run.trainer.collected_frames)
         yield run
 
