@@ -31,7 +31,7 @@ checkpoint's step, not bit-exactly: the env's and SB3's random streams restart).
     python benchmarks/fetch_peer.py run --peer sb3_tqc --goal-area standard --seed 0 \\
         --total-steps 300000 --output-dir <root>/FetchPush_standard/sb3_tqc_her/seed0
     python benchmarks/fetch_peer.py commands --root <root> --seeds 0,1     # the whole grid, ours too
-    python benchmarks/fetch_peer.py table <root> --out benchmarks/results/fetch_peer
+    python benchmarks/sample_efficiency.py table <root> --out benchmarks/results/fetch_peer
 """
 from __future__ import annotations
 
@@ -449,22 +449,13 @@ def _commands(args: argparse.Namespace) -> int:
     return 0
 
 
-def _table(args: argparse.Namespace) -> int:
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from sample_efficiency import write_report
-
-    command = shlex.join(["python", "benchmarks/fetch_peer.py", *args.argv])
-    for path in write_report(args.paths, args.out, command=command):
-        print(path)
-    return 0
-
-
 def _names(text: str) -> list[str]:
     return [name.strip() for name in text.split(",") if name.strip()]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The CLI: ``run`` (one peer run), ``commands`` (the grid) and ``table``.
+    """The CLI: ``run`` (one peer run) and ``commands`` (the grid; ``sample_efficiency.py
+    table`` tabulates it).
 
     Examples:
         >>> args = build_parser().parse_args(["run", "--peer", "sb3_tqc", "--output-dir", "r"])
@@ -492,10 +483,6 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_argument("--learners", type=_names, default=",".join([OURS, *PEERS]))
     commands.add_argument("--total-steps", type=int, default=300_000)
     commands.set_defaults(func=_commands)
-    table = sub.add_parser("table", help="the grid's tables (both protocols) and success curves")
-    table.add_argument("paths", nargs="+", type=Path)
-    table.add_argument("--out", type=Path, required=True)
-    table.set_defaults(func=_table)
     return parser
 
 
@@ -505,7 +492,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
-    args.argv = argv
     if args.command == "commands":
         unknown = [name for name in args.learners if name != OURS and name not in PEERS]
         if unknown:
