@@ -40,6 +40,7 @@ CONFIG_CASES = [
     ("train_dicurl", "curriculum.iterations=-3", "curriculum.iterations must be >= 0"),
     ("train_dicurl", "curriculum.goal_noise=-0.1", "curriculum.goal_noise must be >= 0"),
     ("train_dicurl", "curriculum.pool_min_state_std=-1", "curriculum.pool_min_state_std must be >= 0"),
+    ("train_dicurl", "curriculum.train_every_refreshes=0", "curriculum.train_every_refreshes must be positive"),
     ("train_dicurl", "curriculum.selection_cost=foo", "curriculum.selection_cost must be one of"),
     ("train_dicurl", "curriculum.aim_her_strategy=past", "curriculum.aim_her_strategy must be one of"),
     ("train_dicurl", "method=ppo", "method must be one of"),

@@ -270,6 +270,26 @@ def test_diffusion_refresh_trains_on_stored_transitions_before_refilling(maze_ba
     assert len(proposer.pool) == 2 and in_bounds(proposer.pool)
 
 
+def test_diffusion_training_runs_at_every_kth_refresh_only(maze_batch):
+    # the authors' schedule: select (Eq. 12) at every refresh, train (Eq. 11) at every 3rd here
+    diffusion = make_diffusion()
+    training = diffusion_training(diffusion, iterations=2, batch_size=16)
+    training.every_refreshes = 3
+    proposer = DiffusionGoalProposer(diffusion, training=training, goal_low=LOW, goal_high=HIGH, n_desired_goals=2)
+    ctx = maze_context(maze_batch)
+    trained, pools = [], []
+    for refreshes in range(7):
+        ctx.refreshes = refreshes
+        metrics = proposer.refresh(ctx)
+        trained.append(bool(metrics))
+        pools.append(proposer.pool.clone())
+    assert trained == [True, False, False, True, False, False, True]
+    assert len(training.loss.batches) == 3 * 2
+    assert all(len(pool) == 2 for pool in pools)  # every refresh selects
+    with pytest.raises(ValueError, match="every_refreshes > 0"):
+        DiffusionTraining(training.loss, training.optimizer, every_refreshes=0)
+
+
 def test_diffusion_refresh_reads_the_initial_goals_only_with_a_start_weight(maze_batch):
     proposer = DiffusionGoalProposer(make_diffusion(), goal_low=LOW, goal_high=HIGH, n_desired_goals=2,
                                      start_weight=1.0)

@@ -32,6 +32,17 @@ def test_a_rerun_with_another_config_is_refused_by_name(tiny_config, change, nam
     assert resume_if_possible(resumed) and resumed.trainer.collected_frames == 100
 
 
+def test_a_run_from_before_a_setting_was_added_resumes_at_its_default_only(tiny_config):
+    train(tiny_config("total_steps=100"))
+    identity = Path(tiny_config().output_dir) / "run.json"
+    stored = json.loads(identity.read_text())
+    del stored["config"]["curriculum"]["pool_min_state_std"]  # a run.json written before it existed
+    identity.write_text(json.dumps(stored))
+    with pytest.raises(RunDirError, match=r"curriculum.pool_min_state_std: None there, 3.0 asked"):
+        build_run(tiny_config("total_steps=200", "curriculum.pool_min_state_std=3"))
+    assert resume_if_possible(build_run(tiny_config("total_steps=200")))  # at its default: the same run
+
+
 def test_resume_false_moves_the_old_run_aside_and_starts_over(tiny_config):
     cfg = tiny_config("total_steps=200")
     train(cfg)

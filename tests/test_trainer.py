@@ -460,10 +460,12 @@ def test_foreach_soft_update_is_torchrls_soft_update():
     torch.testing.assert_close(ours, expected, rtol=0, atol=1e-6)
 
 
-def test_the_pool_filters_reach_the_curriculum_hooks_pool(tiny_config):
+def test_the_pool_filters_and_the_training_schedule_reach_their_parts(tiny_config):
     from torchrl_dicurl.trainers.hooks import CurriculumHook
 
-    run = build_run(tiny_config("curriculum.pool_min_state_std=3.0", "curriculum.pool_min_displacement=0.2"))
+    run = build_run(tiny_config("curriculum.pool_min_state_std=3.0", "curriculum.pool_min_displacement=0.2",
+                                "curriculum.train_every_refreshes=25"))
     hooks = [m for m in vars(run.trainer)["_modules"].values() if isinstance(m, CurriculumHook)]
     assert len(hooks) == 1
     assert (hooks[0].pool.min_state_std, hooks[0].pool.min_displacement) == (3.0, 0.2)
+    assert run.proposer.training_step.every_refreshes == 25

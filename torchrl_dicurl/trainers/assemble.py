@@ -136,7 +136,8 @@ def prepare_run(cfg: TrainConfig) -> Path:
     """Claims the output dir for this run (refusing another run's, see
     :func:`~torchrl_dicurl.trainers.run_dir.claim_output_dir`), sets torch's threads and seeds
     torch and numpy from ``cfg``."""
-    output_dir = claim_output_dir(cfg.output_dir, portable_config(cfg), resume=cfg.resume)
+    output_dir = claim_output_dir(cfg.output_dir, portable_config(cfg), resume=cfg.resume,
+                                  defaults=portable_config(TrainConfig()))
     if cfg.num_threads is not None:
         torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(cfg.seed)
@@ -457,7 +458,8 @@ def attach_diffusion_training(cfg: TrainConfig, teacher: GoalProposer, diffusion
                              q_reduction=c.q_critic, aim_scale=c.aim_term_scale)
     loss.set_keys(task_goal=CURRICULUM_AIM_GOALS[c.aim_goal])
     teacher.training_step = DiffusionTraining(loss, make_adam(diffusion.parameters(), c.diffusion_lr),
-                                              iterations=c.iterations, batch_size=c.batch_size)
+                                              iterations=c.iterations, batch_size=c.batch_size,
+                                              every_refreshes=c.train_every_refreshes)
 
 
 # ---------------------------------------------------------------------------- the run

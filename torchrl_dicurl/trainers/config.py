@@ -152,6 +152,8 @@ class CurriculumConfig:
         every_episodes: finished episodes between refreshes (authors: 25; HGG: 50).
         iterations, batch_size: Eq. 11 steps per refresh and stored transitions per step
             (authors: 300 and 700).
+        train_every_refreshes: DiCuRL trains (Eq. 11) at every this-many-th refresh and selects
+            (Eq. 12) at each; the authors' schedule is ``every_episodes=1`` with 25 here.
         pool_trajectories: finished episodes the pool keeps (authors: 700; HGG: 1,000).
         pool_min_displacement: pool only episodes whose achieved goal moved by more (Fetch: 1 cm).
         pool_min_state_std: pool only episodes whose achieved goal varies by a std above this in
@@ -195,6 +197,7 @@ class CurriculumConfig:
 
     every_episodes: int = 25
     iterations: int = 300
+    train_every_refreshes: int = 1
     batch_size: int = 700
     pool_trajectories: int = 700
     pool_min_displacement: float = 0.0
@@ -324,6 +327,7 @@ def _positive(cfg: TrainConfig) -> dict[str, float]:
         "agent.num_layers": a.num_layers, "agent.batch_size": a.batch_size, "agent.lr": a.lr,
         "agent.frames_per_batch": a.frames_per_batch, "agent.updates_per_step": a.updates_per_step,
         "agent.buffer_capacity": a.buffer_capacity, "curriculum.every_episodes": c.every_episodes,
+        "curriculum.train_every_refreshes": c.train_every_refreshes,
         "curriculum.batch_size": c.batch_size, "curriculum.pool_trajectories": c.pool_trajectories,
         "curriculum.n_desired_goals": c.n_desired_goals, "curriculum.diffusion_steps": c.diffusion_steps,
         "curriculum.denoiser_hidden_dim": c.denoiser_hidden_dim, "curriculum.diffusion_lr": c.diffusion_lr,

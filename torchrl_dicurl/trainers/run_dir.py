@@ -49,20 +49,30 @@ def _flatten(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
-def config_differences(stored: dict[str, Any], wanted: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
+def config_differences(stored: dict[str, Any], wanted: dict[str, Any],
+                       defaults: dict[str, Any] | None = None) -> dict[str, tuple[Any, Any]]:
     """``{key: (stored, wanted)}`` for every setting that makes two configs different runs.
+
+    A setting the stored config lacks (one added to the library since that run began) is
+    no difference when the wanted value is its default in ``defaults``: new settings
+    default to the behaviour they were added beside.
 
     Examples:
         >>> config_differences({"seed": 0, "total_steps": 10, "env": {"name": "PointUMaze"}},
         ...                    {"seed": 5, "total_steps": 99, "env": {"name": "PointNMaze"}})
         {'env.name': ('PointUMaze', 'PointNMaze'), 'seed': (0, 5)}
+        >>> config_differences({"seed": 0}, {"seed": 0, "new": 1}, defaults={"new": 1})
+        {}
     """
-    old, new = _flatten(stored), _flatten(wanted)
+    old, new, default = _flatten(stored), _flatten(wanted), _flatten(defaults or {})
     keys = sorted((old.keys() | new.keys()) - MANAGEMENT_KEYS)
-    return {key: (old.get(key), new.get(key)) for key in keys if old.get(key) != new.get(key)}
+    added_at_default = {key for key in new.keys() - old.keys() if key in default and new[key] == default[key]}
+    return {key: (old.get(key), new.get(key)) for key in keys
+            if old.get(key) != new.get(key) and key not in added_at_default}
 
 
-def claim_output_dir(output_dir: str | Path, config: dict[str, Any], *, resume: bool = True) -> Path:
+def claim_output_dir(output_dir: str | Path, config: dict[str, Any], *, resume: bool = True,
+                     defaults: dict[str, Any] | None = None) -> Path:
     """Makes ``output_dir`` this run's: refuses another run's folder, or moves it aside.
 
     Args:
@@ -70,6 +80,7 @@ def claim_output_dir(output_dir: str | Path, config: dict[str, Any], *, resume: 
         config: the run's resolved config as plain dicts (``portable_config(cfg)``).
         resume: ``False`` moves what an earlier run wrote there to ``<output_dir>.previous-<n>``
             (Hydra's ``.hydra/`` and job log stay) and starts there afresh.
+        defaults: every setting's default, in ``config``'s shape (see :func:`config_differences`).
 
     Returns:
         ``Path(output_dir)``.
@@ -100,7 +111,7 @@ def claim_output_dir(output_dir: str | Path, config: dict[str, Any], *, resume: 
             entry.rename(aside / entry.name)
         logger.warning("resume=false: the run that was in %s moved to %s", output_dir, aside)
     if identity.exists():
-        differences = config_differences(json.loads(identity.read_text())["config"], config)
+        differences = config_differences(json.loads(identity.read_text())["config"], config, defaults)
         if differences:
             listed = "; ".join(f"{key}: {old!r} there, {new!r} asked" for key, (old, new) in differences.items())
             raise RunDirError(

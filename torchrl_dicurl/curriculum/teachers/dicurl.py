@@ -41,19 +41,30 @@ class DiffusionTraining:
         optimizer: optimiser over the diffusion model's parameters only.
         iterations: optimiser steps per refresh (authors: 300).
         batch_size: stored transitions per step (authors: 700).
+        every_refreshes: train at every this-many-th refresh only (1: each). The authors'
+            code selects goals (Eq. 12) at every reset and trains every 25 episodes: refresh
+            every episode with ``every_refreshes=25``.
     """
 
     loss: LossModule
     optimizer: torch.optim.Optimizer
     iterations: int = 300
     batch_size: int = 700
+    every_refreshes: int = 1
 
     def __post_init__(self) -> None:
-        if self.iterations < 0 or self.batch_size <= 0:
-            raise ValueError(f"need iterations >= 0 and batch_size > 0, got {self.iterations} and {self.batch_size}")
+        if self.iterations < 0 or self.batch_size <= 0 or self.every_refreshes <= 0:
+            raise ValueError("need iterations >= 0, batch_size > 0 and every_refreshes > 0, got "
+                             f"{self.iterations}, {self.batch_size} and {self.every_refreshes}")
 
     def run(self, ctx: RefreshContext) -> dict[str, float]:
-        """Trains on transitions as stored (no HER); returns the last step's scalars."""
+        """Trains on transitions as stored (no HER); returns the last step's scalars.
+
+        Skipped (``{}``) unless ``ctx.refreshes`` is a multiple of ``every_refreshes``: the
+        hook checkpoints that count, so the schedule survives a resume.
+        """
+        if ctx.refreshes % self.every_refreshes:
+            return {}
         losses = None
         for _ in range(self.iterations):
             losses = optimizer_step(self.loss, self.optimizer, ctx.sample_stored(self.batch_size))
