@@ -325,8 +325,8 @@ def run_peer(peer_name: str, goal_area: str, seed: int, total_steps: int, output
         eval_episodes: test episodes per evaluation (ours: 10).
         checkpoint_every: env steps between checkpoints (also written on SIGTERM / Ctrl-C).
         device: SB3's ``device`` (``"auto"``: CUDA when there is one). The TQC peer's updates
-            (batch 2048 through 3 x 512 critics) take about 0.7 s each on one CPU core here:
-            its 300k-step budget needs a GPU.
+            (batch 2048 through 3 x 512 critics) took about 1 s each on this project's shared
+            2-core CPU: its 300k-step budget needs a GPU.
 
     Returns:
         The run's ``summary.json`` contents, or ``None`` if a signal stopped it first (its

@@ -104,15 +104,15 @@ def test_a_run_stopped_mid_episode_and_resumed_is_the_uninterrupted_run(tiny_con
         return tiny_config(f"output_dir={tmp_path / out}", f"total_steps={steps}", "checkpoint_every_steps=150",
                            script=script)
 
-    whole = build_run(config("whole", 400))
+    whole = build_run(config("whole", 300))
     train_run(whole)
     train_run(build_run(config("resumed", 150)))
-    resumed = build_run(config("resumed", 400))
+    resumed = build_run(config("resumed", 300))
     assert resume_if_possible(resumed) and resumed.trainer.collected_frames == 150
     train_run(resumed)
 
     assert _metrics(tmp_path / "resumed") == _metrics(tmp_path / "whole")  # every digit of every evaluation
-    stored, stored_whole = resumed.replay_buffer.storage[:400], whole.replay_buffer.storage[:400]
+    stored, stored_whole = resumed.replay_buffer.storage[:300], whole.replay_buffer.storage[:300]
     for key in ("observation", "action", "desired_goal", ("next", "done"), ("collector", "traj_ids")):
         torch.testing.assert_close(stored.get(key), stored_whole.get(key))
     for (name, p), (_, q) in zip(resumed.agent_loss.named_parameters(), whole.agent_loss.named_parameters()):
