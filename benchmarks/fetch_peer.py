@@ -251,6 +251,9 @@ class RunFolder:
         self.write_metrics(state.history)
 
     def write_metrics(self, history: Sequence[dict[str, float]]) -> None:
+        """``metrics.csv``: the evaluations so far (after each one, and cut back at a resume)."""
+        self.path.mkdir(parents=True, exist_ok=True)
+
         def write(tmp: Path) -> None:
             with tmp.open("w", newline="") as f:
                 writer = csv.DictWriter(f, fieldnames=METRICS_FIELDS)
@@ -298,6 +301,7 @@ def _evaluating_callback(state: RunState, folder: RunFolder, eval_env: Any, *, s
                 state.history.append({"env_steps": steps, "success_rate": success,
                                       "mean_final_distance": distance, "wall_clock_s": state.wall_clock_s})
                 state.next_eval = steps + eval_every
+                folder.write_metrics(state.history)  # visible now; a resume cuts it back to its checkpoint
                 logger.info("%s: %d steps, test success %.2f (final distance %.3f)", folder.path, steps, success,
                             distance)
             if stop["now"] or steps % checkpoint_every == 0:
@@ -350,6 +354,7 @@ def run_peer(peer_name: str, goal_area: str, seed: int, total_steps: int, output
         state, model = RunState(settings), make_model(peer, goal_area, seed, total_steps, device)
     else:
         logger.info("%s: resuming at %d env steps", folder.path, state.env_steps)
+        folder.write_metrics(state.history)  # rows evaluated after the checkpoint are gone
         model = folder.restore(peer, goal_area, seed, device)
     stop = {"now": False}
     previous = {sig: signal.signal(sig, lambda *_: stop.update(now=True)) for sig in (signal.SIGTERM, signal.SIGINT)}

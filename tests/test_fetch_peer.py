@@ -25,7 +25,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 import fetch_peer as fp  # noqa: E402
 import sample_efficiency as se  # noqa: E402
 
-TINY = ["--total-steps", "600", "--eval-every", "200", "--eval-episodes", "1", "--checkpoint-every", "200"]
+TINY = ["--total-steps", "600", "--eval-every", "200", "--eval-episodes", "1", "--checkpoint-every", "400"]
 
 
 def _run(out: Path, *extra: str) -> subprocess.Popen:
@@ -33,11 +33,11 @@ def _run(out: Path, *extra: str) -> subprocess.Popen:
                              "--output-dir", str(out), *TINY, *extra], cwd=REPO, stderr=subprocess.PIPE, text=True)
 
 
-def _wait_for_checkpoint(out: Path, process: subprocess.Popen, timeout: float = 240.0) -> None:
+def _wait_for_first_evaluation(out: Path, process: subprocess.Popen, timeout: float = 240.0) -> None:
     deadline = time.monotonic() + timeout
-    while not (out / fp.STATE_FILE).exists():
+    while not (out / fp.METRICS_FILE).exists():
         assert process.poll() is None, process.stderr.read()
-        assert time.monotonic() < deadline, "no checkpoint written"
+        assert time.monotonic() < deadline, "no evaluation written"
         time.sleep(0.2)
 
 
@@ -49,7 +49,8 @@ def _rows(path: Path) -> list[dict[str, str]]:
 def test_a_stopped_peer_run_resumes_to_one_whole_run(tmp_path):
     out = tmp_path / "FetchPush_standard" / "sb3_ddpg_her" / "seed0"
     first = _run(out)
-    _wait_for_checkpoint(out, first)
+    _wait_for_first_evaluation(out, first)  # at 200 steps, before the first checkpoint (400)
+    assert not (out / fp.STATE_FILE).exists()
     first.send_signal(signal.SIGTERM)
     assert first.wait(timeout=120) == 0, first.stderr.read()
     assert not (out / "summary.json").exists()  # stopped, not finished
