@@ -24,6 +24,7 @@ from torchrl_dicurl.trainers.hooks import (
     CurriculumHook,
     DetachedOptimizationStepper,
     EnvRandomState,
+    EpisodeInProgress,
     EvaluationHook,
     NormalizerHook,
 )
@@ -39,6 +40,7 @@ __all__ = [
     "DetachedOptimizationStepper",
     "EnvConfig",
     "EnvRandomState",
+    "EpisodeInProgress",
     "EvaluationHook",
     "METHODS",
     "METHOD_TEACHERS",

@@ -58,7 +58,9 @@ from torchrl_dicurl.trainers.builders import (
     make_trainer,
 )
 from torchrl_dicurl.trainers.config import CURRICULUM_AIM_GOALS, TASK_GOAL_METHODS, TrainConfig, portable_config
-from torchrl_dicurl.trainers.hooks import AIMHook, CurriculumHook, EnvRandomState, EpisodeInProgress, EvaluationHook, NormalizerHook
+from torchrl_dicurl.trainers.hooks import (
+    AIMHook, CurriculumHook, EnvRandomState, EpisodeInProgress, EvaluationHook, NormalizerHook,
+)
 from torchrl_dicurl.trainers.run_dir import claim_output_dir
 from torchrl_dicurl.trainers.run_logger import EPISODES_TABLE, GOALS_TABLE, METRICS_TABLE
 from torchrl_dicurl.transforms import AIMRewardTransform, CurriculumGoalTransform, ResidualGoalTransform

@@ -30,7 +30,7 @@ EPISODE_COMPONENT = "trainer_module.episode_in_progress"
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["config_from_hydra", "main_from_cli", "resume_if_possible", "stop_on_signals",
+__all__ = ["config_from_hydra", "load_checkpoint", "main_from_cli", "resume_if_possible", "stop_on_signals",
            "summarize", "train", "train_run"]
 
 
