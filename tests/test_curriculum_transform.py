@@ -23,6 +23,7 @@ from torchrl_dicurl.curriculum import FinalStateGoalProposer, GoalProposer, Pass
 from torchrl_dicurl.envs import gym_unwrapped
 from torchrl_dicurl.modules.diffusion import GoalDenoiser, GoalDiffusion
 from torchrl_dicurl.transforms import CurriculumGoalTransform, sparse_goal_reward
+from torchrl_dicurl.transforms.curriculum import finite_goal_bounds
 
 ENV_GOAL = (3.0, 3.0)
 FAR = (-4.0, 4.0)
@@ -624,3 +625,10 @@ def test_transform_state_dict_holds_the_proposer_pool():
     state = env.transform.state_dict()
     assert int(state["proposer.pool_size"]) == 2
     torch.testing.assert_close(state["proposer._pool"][:2], torch.ones(2, 2))
+
+
+@pytest.mark.parametrize("low, high", [(-1.0, float("inf")), (-float("inf"), 1.0)])
+def test_goal_bounds_are_used_only_when_both_are_finite(low, high):
+    assert finite_goal_bounds(Bounded(low=low, high=high, shape=(2,))) is None
+    low_, high_ = finite_goal_bounds(Bounded(low=-1.0, high=1.0, shape=(2,)))
+    assert low_.tolist() == [-1.0, -1.0] and high_.tolist() == [1.0, 1.0]

@@ -42,9 +42,14 @@ def test_linear_schedule_values():
     betas = linear_beta_schedule(5)
     torch.testing.assert_close(betas, torch.tensor([1e-4, 5.075e-3, 1.005e-2, 1.5025e-2, 2e-2]))
     with pytest.raises(ValueError):
-        linear_beta_schedule(5, beta_start=0.5, beta_end=0.1)
-    with pytest.raises(ValueError):
         vp_beta_schedule(0)
+    torch.testing.assert_close(linear_beta_schedule(3, 0.1, 0.1), torch.full((3,), 0.1))  # constant is fine
+
+
+@pytest.mark.parametrize("start, end", [(0.5, 0.1), (0.0, 0.1), (0.1, 1.0), (0.1, 1.5)])
+def test_linear_schedule_needs_betas_in_the_open_unit_interval(start, end):
+    with pytest.raises(ValueError, match="need 0 < beta_start <= beta_end < 1"):
+        linear_beta_schedule(5, beta_start=start, beta_end=end)
 
 
 @pytest.mark.parametrize("schedule", ["vp", "linear"])
@@ -92,10 +97,11 @@ def test_q_sample_matches_iterated_forward_process():
         torch.testing.assert_close(closed.mean(0), iterated.mean(0), atol=0.03, rtol=0)
 
 
-def test_predict_start_inverts_q_sample():
+@pytest.mark.parametrize("batch", [(16,), (4, 16)])  # one goal per state; a set of goals per trajectory
+def test_predict_start_inverts_q_sample(batch):
     diffusion = make_diffusion()
-    g0, noise = torch.randn(16, GOAL_DIM), torch.randn(16, GOAL_DIM)
-    k = torch.randint(1, 11, (16,))
+    g0, noise = torch.randn(*batch, GOAL_DIM), torch.randn(*batch, GOAL_DIM)
+    k = torch.randint(1, 11, batch)
     g_k = diffusion.q_sample(g0, k, noise)
     torch.testing.assert_close(diffusion.predict_start_from_noise(g_k, k, noise), g0)
 

@@ -17,7 +17,7 @@ from torchrl.envs import Compose, DoubleToFloat, StepCounter, TransformedEnv, de
 from torchrl.envs.libs.gym import GymEnv
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_dicurl.curriculum import HGGGoalProposer, PassThroughGoalProposer, hgg_cost
+from torchrl_dicurl.curriculum import HGGGoalProposer, PassThroughGoalProposer
 from torchrl_dicurl.envs import gym_unwrapped, make_env
 from torchrl_dicurl.envs.fetch import GOAL_CENTRE, GOAL_HALF_WIDTH, LIFT_HEIGHT, OBJECT_X_RANGE, OBJECT_Y_OFFSET
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
@@ -228,19 +228,6 @@ def test_target_networks_move_once_per_episode(fetch_config):
     polyak = cfg.agent.polyak
     expected = target_1.apply(lambda t, o: polyak * t + (1 - polyak) * o, online_2)
     torch.testing.assert_close(target_2, expected)  # one soft update, after the episode's updates
-
-
-def test_hgg_cost_uses_values_and_initial_distance():
-    achieved = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]]])
-    desired, initial = torch.tensor([[2.0, 0.0]]), torch.tensor([[0.0, 0.0]])
-    plain = hgg_cost(achieved, torch.zeros(1, 3), desired, initial, max_distance=5.0)
-    assert plain.cost.item() == pytest.approx(1.0) and plain.best_step.item() == 2
-    # a low value at the last step moves the choice to an earlier, better-valued step
-    values = torch.tensor([[0.0, 0.0, -30.0]])  # (1 - 0.98) * 5 / 5 * 30 = 0.6 extra cost
-    valued = hgg_cost(achieved, values, desired, initial, max_distance=5.0)
-    assert valued.best_step.item() == 1 and valued.cost.item() == pytest.approx(1.5)
-    shifted = hgg_cost(achieved, torch.zeros(1, 3), desired, torch.tensor([[0.0, 1.0]]), max_distance=5.0)
-    assert shifted.cost.item() == pytest.approx(1.0 + 3.0)  # c = 3 times ||a_0 - a0*||
 
 
 def test_hgg_proposer_matches_trajectories_to_tasks_within_bounds():

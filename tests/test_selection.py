@@ -224,3 +224,33 @@ def test_start_term_matches_each_task_to_the_trajectory_that_starts_where_it_sta
         select_curriculum_goals(candidates, desired, start_weight=3.0)
     with pytest.raises(ValueError, match=r"initial_goals must be \(K, 2\)"):
         select_curriculum_goals(candidates, desired, initial_goals=torch.zeros(2, 3), start_weight=3.0)
+
+
+def test_hgg_cost_uses_values_and_initial_distance():
+    achieved = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]]])
+    desired, initial = torch.tensor([[2.0, 0.0]]), torch.tensor([[0.0, 0.0]])
+    plain = hgg_cost(achieved, torch.zeros(1, 3), desired, initial, max_distance=5.0)
+    assert plain.cost.item() == pytest.approx(1.0) and plain.best_step.item() == 2
+    # a low value at the last step moves the choice to an earlier, better-valued step
+    values = torch.tensor([[0.0, 0.0, -30.0]])  # (1 - 0.98) * 5 / 5 * 30 = 0.6 extra cost
+    valued = hgg_cost(achieved, values, desired, initial, max_distance=5.0)
+    assert valued.best_step.item() == 1 and valued.cost.item() == pytest.approx(1.5)
+    shifted = hgg_cost(achieved, torch.zeros(1, 3), desired, torch.tensor([[0.0, 1.0]]), max_distance=5.0)
+    assert shifted.cost.item() == pytest.approx(1.0 + 3.0)  # c = 3 times ||a_0 - a0*||
+
+
+def test_hgg_cost_is_the_min_over_steps_of_the_value_aware_distance_plus_the_start_term():
+    torch.manual_seed(0)
+    achieved, values = torch.randn(3, 4, 2), 10 * torch.randn(3, 4)  # M = 3 trajectories, T = 4 steps
+    desired, initial = torch.randn(2, 2), torch.randn(2, 2)  # K = 2 tasks
+    c, L, gamma, D = 2.0, 4.0, 0.9, 3.0
+    res = hgg_cost(achieved, values, desired, initial, c=c, L=L, gamma=gamma, max_distance=D)
+    for i, j in itertools.product(range(3), range(2)):
+        per_step = [float((achieved[i, t] - desired[j]).norm() - values[i, t] * (1 - gamma) * D / L) for t in range(4)]
+        start = float((achieved[i, 0] - initial[j]).norm())
+        assert res.cost[i, j].item() == pytest.approx(min(per_step) + c * start, rel=1e-5)
+        assert res.best_step[i, j].item() == int(np.argmin(per_step))
+    # HGG's constants are the defaults: c = 3, L = 5, gamma = 0.98, D = 1
+    defaults = hgg_cost(achieved, values, desired, initial)
+    spelled = hgg_cost(achieved, values, desired, initial, c=3.0, L=5.0, gamma=0.98, max_distance=1.0)
+    torch.testing.assert_close(defaults.cost, spelled.cost)
