@@ -23,7 +23,7 @@ from torchrl_dicurl.curriculum import FinalStateGoalProposer, GoalProposer, Pass
 from torchrl_dicurl.envs import gym_unwrapped
 from torchrl_dicurl.modules.diffusion import GoalDenoiser, GoalDiffusion
 from torchrl_dicurl.transforms import CurriculumGoalTransform, sparse_goal_reward
-from torchrl_dicurl.transforms.curriculum import finite_goal_bounds
+from torchrl_dicurl.transforms.curriculum import _tensor_reward, finite_goal_bounds
 
 ENV_GOAL = (3.0, 3.0)
 FAR = (-4.0, 4.0)
@@ -632,3 +632,17 @@ def test_goal_bounds_are_used_only_when_both_are_finite(low, high):
     assert finite_goal_bounds(Bounded(low=low, high=high, shape=(2,))) is None
     low_, high_ = finite_goal_bounds(Bounded(low=-1.0, high=1.0, shape=(2,)))
     assert low_.tolist() == [-1.0, -1.0] and high_.tolist() == [1.0, 1.0]
+
+
+@pytest.mark.parametrize("batch", [(), (5,), (2, 5)])
+def test_an_envs_compute_reward_is_applied_per_transition_on_any_batch(batch):
+    import gymnasium as gym
+
+    env = gym.make("FetchReach-v4")
+    reward = _tensor_reward(env.unwrapped.compute_reward)
+    env.close()
+    gen = torch.Generator().manual_seed(0)
+    achieved = torch.rand(*batch, 3, generator=gen) * 0.1
+    goal = torch.rand(*batch, 3, generator=gen) * 0.1
+    expected = -((achieved - goal).norm(dim=-1, keepdim=True) > 0.05).float()  # FetchReach: 0.05
+    torch.testing.assert_close(reward(achieved, goal).float(), expected)
