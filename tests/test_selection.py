@@ -125,9 +125,11 @@ def test_matching_duplicates_and_constant_costs():
         assert len(res.rows) == 3 and res.total_cost == 3.0
 
 
-def test_matching_empty():
-    res = min_cost_matching(np.zeros((0, 3)))
-    assert len(res.rows) == 0 and res.total_cost == 0.0
+@pytest.mark.parametrize("shape", [(0, 3), (3, 0)])
+def test_matching_empty(shape):
+    res = min_cost_matching(np.zeros(shape))
+    assert len(res.rows) == len(res.cols) == 0 and res.total_cost == 0.0
+    assert res.rows.dtype == res.cols.dtype == torch.long  # index tensors, as for a non-empty matching
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
