@@ -242,3 +242,27 @@ def test_invalid_weights():
         make_loss(xi_d=0.0, xi_q=0.0, xi_r=0.0)
     with pytest.raises(ValueError, match="xi_q"):
         make_loss(xi_q=-1.0)
+
+
+def test_random_action_mode_reads_q_at_a_sampled_action():
+    sac = make_sac(ActionQ())
+    batch, goal = make_batch(), torch.randn(BATCH, GOAL_DIM)
+    deterministic = make_loss(sac=sac).q_value(batch, batch["observation"], goal)
+    random_mode = make_loss(sac=sac, action_mode="random")
+    torch.manual_seed(1)
+    first = random_mode.q_value(batch, batch["observation"], goal)
+    torch.manual_seed(2)
+    second = random_mode.q_value(batch, batch["observation"], goal)
+    assert not torch.allclose(first, deterministic)  # not the actor's mode
+    assert not torch.allclose(first, second)  # a fresh sample per call
+
+
+@pytest.mark.parametrize("aim_scale", ["2sigma", "variance"])
+def test_the_aim_term_uses_the_losss_aim_scale(aim_scale):
+    loss_fn = make_loss(aim_scale=aim_scale)
+    batch, goal = make_batch(), torch.randn(BATCH, GOAL_DIM)
+    reward = loss_fn._aim_reward(batch, batch["observation"], goal)
+    expected = loss_fn.aim_loss.reward(goal, batch["task_goal"], scale=aim_scale)
+    other = loss_fn.aim_loss.reward(goal, batch["task_goal"], scale=({"2sigma", "variance"} - {aim_scale}).pop())
+    torch.testing.assert_close(reward, expected)
+    assert not torch.allclose(reward, other)
