@@ -248,3 +248,15 @@ def test_reward_scale_variance_divides_by_sigma_squared():
     f = loss.potential(ag, g).detach()
     torch.testing.assert_close(loss.reward(ag, g), (f - 0.5) / 0.4)
     torch.testing.assert_close(loss.reward(ag, g, scale="variance"), (f - 0.5) / 0.04)
+
+
+def test_defaults_are_the_authors_eq4_settings():
+    loss_fn = make_loss()  # REFERENCE: lambda 25, goal noise N(0, 0.1), smoothness margin 0.1
+    assert (loss_fn.lambda_, loss_fn.goal_noise_std, loss_fn.smoothness_margin) == (25.0, 0.1, 0.1)
+
+
+@pytest.mark.parametrize("name, value", [("lambda_", -1.0), ("goal_noise_std", -0.1),
+                                         ("smoothness_margin", -0.1), ("reward_offset", -0.1), ("reward_eps", 0.0)])
+def test_negative_settings_are_refused_by_name(name, value):
+    with pytest.raises(ValueError, match=f"AIMLoss: {name} must be"):
+        make_loss(**{name: value})
