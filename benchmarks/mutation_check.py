@@ -80,8 +80,8 @@ def report(out: Path, project: Path = ROOT) -> dict:
 
 
 def score(counts: collections.Counter) -> str:
-    """Killed share of the mutants that some test ran (``killed + timeout`` over those plus
-    ``survived``): mutants no test reaches are counted apart."""
+    """Caught share of the mutants that some test ran (``killed``, ``timeout`` and ``segfault``
+    over those plus ``survived`` and ``suspicious``): mutants no test reaches are counted apart."""
     caught = counts["killed"] + counts["timeout"] + counts["segfault"]
     ran = caught + counts["survived"] + counts["suspicious"]
     return f"{100 * caught / ran:.0f} %" if ran else "-"

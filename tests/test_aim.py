@@ -257,6 +257,6 @@ def test_defaults_are_the_authors_eq4_settings():
 
 @pytest.mark.parametrize("name, value", [("lambda_", -1.0), ("goal_noise_std", -0.1),
                                          ("smoothness_margin", -0.1), ("reward_offset", -0.1), ("reward_eps", 0.0)])
-def test_negative_settings_are_refused_by_name(name, value):
+def test_out_of_range_settings_are_refused_by_name(name, value):
     with pytest.raises(ValueError, match=f"AIMLoss: {name} must be"):
         make_loss(**{name: value})

@@ -1,8 +1,8 @@
 """The mutation check (``benchmarks/mutation_check.py``): a real mutmut run on a tiny project.
 
-The project has one function with one test that pins its result and one branch that no test
-reaches, so the run must report killed mutants and survivors, and the report must name each
-survivor with its diff.
+The project has one function whose test pins its result and one whose test calls it and
+checks nothing, so the run must report killed mutants and survivors (all of the second), and
+the report must name each survivor with its diff.
 """
 from __future__ import annotations
 
