@@ -266,3 +266,41 @@ def test_the_aim_term_uses_the_losss_aim_scale(aim_scale):
     other = loss_fn.aim_loss.reward(goal, batch["task_goal"], scale=({"2sigma", "variance"} - {aim_scale}).pop())
     torch.testing.assert_close(reward, expected)
     assert not torch.allclose(reward, other)
+
+
+def test_the_samples_target_denoises_the_models_own_detached_goals():
+    """denoise_target="samples" (the authors' maze code): L_d is Eq. 10 on this step's own
+    reverse-chain goals, as a detached target, and the batch needs no achieved goal."""
+    batch = make_batch().exclude("achieved_goal")
+    loss_fn = make_loss(denoise_target="samples", xi_q=0.0, xi_r=0.0)
+    state = batch["observation"]
+    torch.manual_seed(3)
+    out = loss_fn(batch)
+    torch.manual_seed(3)
+    goal = loss_fn.diffusion.sample(state, keep_graph=False)
+    expected = loss_fn.diffusion.p_losses(goal.detach(), state)
+    torch.testing.assert_close(out["diffusion_loss"], expected.detach())
+    torch.testing.assert_close(out["goal_mean"], goal.mean(0))
+    params = list(loss_fn.diffusion.parameters())
+    torch.manual_seed(3)
+    got_grads = torch.autograd.grad(loss_fn(batch)["total_loss"], params)
+    torch.manual_seed(3)
+    goal = loss_fn.diffusion.sample(state, keep_graph=True)  # a target that kept its graph
+    through_target = torch.autograd.grad(loss_fn.diffusion.p_losses(goal, state), params)
+    torch.manual_seed(3)
+    goal = loss_fn.diffusion.sample(state, keep_graph=False)
+    detached = torch.autograd.grad(loss_fn.diffusion.p_losses(goal.detach(), state), params)
+    torch.testing.assert_close(got_grads, detached)
+    assert not all(torch.allclose(a, b) for a, b in zip(got_grads, through_target))
+
+
+def test_the_achieved_target_denoises_the_batchs_achieved_goals():
+    batch = make_batch()
+    loss_fn = make_loss()
+    torch.manual_seed(3)
+    out = loss_fn(batch)
+    torch.manual_seed(3)
+    expected = loss_fn.diffusion.p_losses(batch["achieved_goal"], batch["observation"])
+    torch.testing.assert_close(out["diffusion_loss"], expected.detach())
+    with pytest.raises(ValueError, match="denoise_target"):
+        make_loss(denoise_target="buffer")

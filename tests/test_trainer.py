@@ -356,15 +356,15 @@ def test_the_q_term_switches_reach_eq11(tiny_config, q_action, q_critic, mode):
 
 
 @pytest.mark.parametrize("preset, expected", [
-    ("paper", ("beta", "deterministic", "min", "task_goal", "2sigma", "mean", False, "uniform")),
-    ("authors", ("posterior", "random", "first", "desired_goal", "variance", "members", True, "cyclic")),
+    ("paper", ("beta", "deterministic", "min", "task_goal", "2sigma", "mean", False, "uniform", "achieved")),
+    ("authors", ("posterior", "random", "first", "desired_goal", "variance", "members", True, "cyclic", "samples")),
 ])
 def test_presets_reach_every_part_they_switch(tiny_config, preset, expected):
     run = build_run(tiny_config(f"preset={preset}"))
     loss = run.proposer.training_step.loss
     residual = any(isinstance(t, ResidualGoalTransform) for t in run.train_env.transform)
     got = (run.diffusion.reverse_variance, loss.action_mode, loss.q_reduction, loss.tensor_keys.task_goal,
-           loss.aim_scale, run.aim_loss.fit, residual, run.proposer.order)
+           loss.aim_scale, run.aim_loss.fit, residual, run.proposer.order, loss.denoise_target)
     assert got == expected
 
 

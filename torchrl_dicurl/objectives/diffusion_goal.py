@@ -20,7 +20,11 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["DiffusionGoalLoss"]
+__all__ = ["DENOISE_TARGETS", "DiffusionGoalLoss"]
+
+DENOISE_TARGETS = ("achieved", "samples")
+"""What ``L_d`` (Eq. 10) denoises: the batch's achieved goals (the paper) or the model's own
+reverse-chain samples, detached (the authors' maze code)."""
 
 
 class DiffusionGoalLoss(LossModule):
@@ -29,8 +33,9 @@ class DiffusionGoalLoss(LossModule):
     ``L = xi_d L_d(theta) - E[xi_q Q_phi(s, g_0, pi(s, g_0)) + xi_r r_phi(g_0, g_d)]``
 
     * ``L_d`` is the noise-prediction loss (Eq. 10) on ``(state, achieved goal)`` pairs of the
-      replay batch, as the paper writes it (the authors' code denoises its own samples
-      instead).
+      replay batch, as the paper writes it; with ``denoise_target="samples"`` it denoises the
+      model's own samples ``g_0`` of this step instead (detached: a target, not a path for
+      gradients), as the authors' maze code does, and the batch needs no achieved goal.
     * ``g_0 = diffusion.sample(s, keep_graph=True)`` runs the reverse chain (Eq. 9) with
       autograd through all ``N`` steps, so the Q and AIM terms reach the denoiser.
     * The Q term feeds ``(s, g_0)`` to the SAC actor and critics with **detached**
@@ -75,6 +80,8 @@ class DiffusionGoalLoss(LossModule):
             (the first critic alone, as the authors' code reads Q1).
         aim_scale (str, optional): how the AIM term's ``f - mu`` is scaled, ``"2sigma"`` (the
             paper's reward) or ``"variance"`` (the authors' code). Defaults to ``"2sigma"``.
+        denoise_target (str, optional): ``"achieved"`` or ``"samples"`` (see above).
+            Defaults to ``"achieved"``.
 
     Examples:
         >>> import torch
@@ -117,8 +124,8 @@ class DiffusionGoalLoss(LossModule):
         Attributes:
             observation (NestedKey): the state ``s`` that conditions the diffusion model
                 and the SAC networks. Defaults to ``"observation"``.
-            achieved_goal (NestedKey): the denoising target ``g_0`` of ``L_d``.
-                Defaults to ``"achieved_goal"``.
+            achieved_goal (NestedKey): the denoising target ``g_0`` of ``L_d`` (read only
+                with ``denoise_target="achieved"``). Defaults to ``"achieved_goal"``.
             desired_goal (NestedKey): the key the SAC actor and critics read the goal from;
                 the generated ``g_0`` is written there. Defaults to ``"desired_goal"``.
             task_goal (NestedKey): the env's own desired goal ``g_d`` of the AIM term.
@@ -147,6 +154,7 @@ class DiffusionGoalLoss(LossModule):
         action_mode: Literal["deterministic", "random"] = "deterministic",
         q_reduction: Literal["min", "mean", "first"] = "min",
         aim_scale: Literal["2sigma", "variance"] = "2sigma",
+        denoise_target: Literal["achieved", "samples"] = "achieved",
     ) -> None:
         super().__init__()
         _check_weights(xi_d=xi_d, xi_q=xi_q, xi_r=xi_r)
@@ -157,6 +165,9 @@ class DiffusionGoalLoss(LossModule):
         if aim_scale not in AIM_SCALES:
             raise ValueError(f"aim_scale must be one of {AIM_SCALES}, got {aim_scale!r}.")
         self.aim_scale = aim_scale
+        if denoise_target not in DENOISE_TARGETS:
+            raise ValueError(f"denoise_target must be one of {DENOISE_TARGETS}, got {denoise_target!r}.")
+        self.denoise_target = denoise_target
         if q_reduction not in Q_REDUCTIONS:
             raise ValueError(f"q_reduction must be one of {tuple(Q_REDUCTIONS)}, got {q_reduction!r}.")
         self.diffusion = diffusion
@@ -215,13 +226,23 @@ class DiffusionGoalLoss(LossModule):
         self._check_goal("task_goal", task_goal, state)
         return self.aim_loss.reward(goal, task_goal, scale=self.aim_scale)
 
+    def _denoise_and_sample(self, tensordict: TensorDictBase, state: Tensor) -> tuple[Tensor, Tensor]:
+        """``L_d`` (Eq. 10) on the chosen target, and ``g_0`` of the reverse chain (Eq. 9)."""
+        keep_graph = self.xi_q != 0 or self.xi_r != 0
+        if self.denoise_target == "samples":
+            goal = self.diffusion.sample(state, keep_graph=keep_graph)
+            return self.diffusion.p_losses(goal.detach(), state), goal
+        achieved_goal = self._get(tensordict, "achieved_goal")
+        self._check_goal("achieved_goal", achieved_goal, state)
+        return self.diffusion.p_losses(achieved_goal, state), self.diffusion.sample(state, keep_graph=keep_graph)
+
     # ---------------------------------------------------------------- forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Computes Eq. 11 on a replay batch (Algorithm 1, lines 4-11).
 
         Args:
-            tensordict: a batch holding the observation, the achieved goal and the task goal
-                (the latter only when ``xi_r > 0``).
+            tensordict: a batch holding the observation, the achieved goal (only with
+                ``denoise_target="achieved"``) and the task goal (only when ``xi_r > 0``).
 
         Returns:
             a TensorDict with ``"loss_diffusion"``, ``"loss_q"``, ``"loss_aim"``,
@@ -229,11 +250,7 @@ class DiffusionGoalLoss(LossModule):
         """
         state = self._get(tensordict, "observation")
         self._check_state(state)
-        achieved_goal = self._get(tensordict, "achieved_goal")
-        self._check_goal("achieved_goal", achieved_goal, state)
-
-        diffusion_loss = self.diffusion.p_losses(achieved_goal, state)
-        goal = self.diffusion.sample(state, keep_graph=self.xi_q != 0 or self.xi_r != 0)
+        diffusion_loss, goal = self._denoise_and_sample(tensordict, state)
         zero = diffusion_loss.new_zeros(())
 
         with torch.set_grad_enabled(torch.is_grad_enabled() and self.xi_q != 0):

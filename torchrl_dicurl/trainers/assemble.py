@@ -457,7 +457,8 @@ def attach_diffusion_training(cfg: TrainConfig, teacher: GoalProposer, diffusion
     c = cfg.curriculum
     loss = DiffusionGoalLoss(diffusion, agent_loss, aim_loss, xi_d=c.xi_d, xi_q=c.xi_q, xi_r=c.xi_r,
                              action_mode="random" if c.q_action == "sampled" else "deterministic",
-                             q_reduction=c.q_critic, aim_scale=c.aim_term_scale)
+                             q_reduction=c.q_critic, aim_scale=c.aim_term_scale,
+                             denoise_target=c.denoise_target)
     loss.set_keys(task_goal=CURRICULUM_AIM_GOALS[c.aim_goal])
     teacher.training_step = DiffusionTraining(loss, make_adam(diffusion.parameters(), c.diffusion_lr),
                                               iterations=c.iterations, batch_size=c.batch_size,

@@ -24,6 +24,7 @@ from torchrl_dicurl.curriculum.teachers.pool import POOL_ORDERS
 from torchrl_dicurl.envs.registration import FETCH_GOAL_AREAS
 from torchrl_dicurl.modules.diffusion import REVERSE_VARIANCES
 from torchrl_dicurl.objectives.aim import AIM_FITS, AIM_SCALES
+from torchrl_dicurl.objectives.diffusion_goal import DENOISE_TARGETS
 from torchrl_dicurl.objectives.common import Q_REDUCTIONS
 
 TASK_GOAL_METHODS = ("sac", "sac_random_start", "plain_sac", "ddpg_her")
@@ -177,6 +178,8 @@ class CurriculumConfig:
         aim_fit: what Eq. 4 fits, the ensemble ``"mean"`` (ours) or its ``"members"``
             (the authors' code).
         xi_d, xi_q, xi_r: Eq. 11's weights (mazes 1 / 10 / 1; Fetch 5 / 1 / 1).
+        denoise_target: what Eq. 10's ``L_d`` denoises, the replay batch's ``"achieved"`` goals
+            (the paper, ours) or the model's own ``"samples"`` (the authors' maze code).
         diffusion_steps, denoiser_hidden_dim, diffusion_lr: the goal diffusion model.
         reverse_variance: Eq. 9's ``sigma_k^2``, ``"beta"`` (the paper) or ``"posterior"``
             (the authors' sampler).
@@ -217,6 +220,7 @@ class CurriculumConfig:
     xi_d: float = 1.0
     xi_q: float = 10.0
     xi_r: float = 1.0
+    denoise_target: str = "achieved"
     diffusion_steps: int = 10
     denoiser_hidden_dim: int = 256
     diffusion_lr: float = 3e-4
@@ -355,6 +359,7 @@ def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
         "curriculum.reverse_variance": (cfg.curriculum.reverse_variance, REVERSE_VARIANCES),
         "curriculum.aim_term_scale": (cfg.curriculum.aim_term_scale, AIM_SCALES),
         "curriculum.aim_fit": (cfg.curriculum.aim_fit, AIM_FITS),
+        "curriculum.denoise_target": (cfg.curriculum.denoise_target, DENOISE_TARGETS),
         "curriculum.aim_reward_normalization": (cfg.curriculum.aim_reward_normalization, ("max", "mean")),
         "curriculum.aim_her_strategy": (cfg.curriculum.aim_her_strategy, tuple(s.value for s in HindsightStrategy)),
     }

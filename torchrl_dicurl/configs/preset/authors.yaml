@@ -14,6 +14,7 @@ curriculum:
   aim_goal: pursued             # the goal the stored transition pursued
   aim_term_scale: variance      # (f - mu) / sigma^2 in Eq. 11
   aim_fit: members              # Eq. 4 on each ensemble member
+  denoise_target: samples       # Eq. 10 on the model's own samples (their maze code)
   residual_goals: true          # from OUTPACE
   selection_pick: last
   pool_order: cyclic            # episode n trains on pool slot n mod 100

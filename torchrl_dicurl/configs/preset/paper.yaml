@@ -8,5 +8,6 @@ curriculum:
   aim_goal: task                # Eq. 11: r(g_0, g_d), the task's goal
   aim_term_scale: 2sigma        # Sec. 3.3: (f - mu) / (2 sigma)
   aim_fit: mean
+  denoise_target: achieved      # Eq. 10: achieved goals of the replay buffer
   residual_goals: false         # not in the paper
   pool_order: uniform           # Algorithm 2 samples the curriculum goal from the selected set
