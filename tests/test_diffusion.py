@@ -220,6 +220,36 @@ def test_p_losses_is_eq10():
     assert diffusion.p_losses(g0, s).shape == ()
 
 
+def test_p_losses_draws_one_step_per_goal_uniformly_from_1_to_n():
+    """Eq. 10's k ~ U{1..N}: one draw per batch element, every step, no other."""
+    diffusion = make_diffusion()
+    seen = []
+    diffusion.denoiser.register_forward_hook(lambda module, args, output: seen.append(args[2]))
+    n = 20_000
+    diffusion.p_losses(torch.randn(n, GOAL_DIM), torch.randn(n, STATE_DIM))
+    (k,) = seen
+    assert k.shape == (n,)
+    counts = torch.bincount(k, minlength=12)
+    assert counts[0] == 0 and counts[11:].sum() == 0 and (counts[1:11] > 0).all()
+    # each of the 10 steps near n / 10 (binomial sd 42): 5 sd
+    assert ((counts[1:11] - n / 10).abs() < 210).all(), counts
+
+
+def test_the_reverse_chain_adds_sigma_k_noise_at_every_step_but_the_last():
+    """chain[i + 1] - mu_theta(chain[i], s, k) is N(0, sigma_k^2) for k = N..2, and 0 at k = 1."""
+    diffusion = make_diffusion()
+    state = torch.randn(4000, STATE_DIM)
+    _, chain = diffusion.sample(state, return_chain=True, generator=torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        for i, k in enumerate(range(10, 0, -1)):
+            residual = chain[i + 1] - diffusion.p_mean(chain[i], state, k)
+            if k == 1:
+                torch.testing.assert_close(residual, torch.zeros_like(residual))
+            else:
+                sigma = diffusion.betas[k - 1].sqrt()
+                assert residual.std().item() == pytest.approx(sigma.item(), rel=0.05), k
+
+
 # ------------------------------------------------------------------ learning
 def ring_goals(state: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
     """g = s[:2] + a point on the unit circle at a uniform angle."""
