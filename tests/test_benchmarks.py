@@ -405,10 +405,11 @@ def test_standard_area_fetch_runs_are_a_task_of_their_own(tmp_path, flat):
             "hard": "FetchPush", "standard": "FetchPush (standard area)"}
 
 
-COMMITTED_GRIDS = sorted(p.parent for p in (REPO / "benchmarks" / "results").glob("*/runs"))
+COMMITTED_GRIDS = sorted(p.parent for p in (REPO / "benchmarks" / "results").glob("**/runs")
+                         if (p.parent / "tables").is_dir())
 
 
-@pytest.mark.parametrize("results", COMMITTED_GRIDS, ids=lambda p: p.name)
+@pytest.mark.parametrize("results", COMMITTED_GRIDS, ids=lambda p: p.relative_to(REPO / "benchmarks" / "results").as_posix())
 def test_committed_tables_are_what_the_table_command_prints_from_the_committed_runs(results, tmp_path):
     """A results folder with ``runs/`` (their summaries and metrics) and ``tables/``: rerunning
     the table command on the runs gives the committed CSV tables, number for number."""
