@@ -270,27 +270,23 @@ def test_the_aim_term_uses_the_losss_aim_scale(aim_scale):
 
 def test_the_samples_target_denoises_the_models_own_detached_goals():
     """denoise_target="samples" (the authors' maze code): L_d is Eq. 10 on this step's own
-    reverse-chain goals, as a detached target, and the batch needs no achieved goal."""
+    reverse-chain goals, as a detached target, and the batch needs no achieved goal. The Q and
+    AIM terms are on, so the chain keeps its graph and only the detach keeps L_d off it."""
     batch = make_batch().exclude("achieved_goal")
-    loss_fn = make_loss(denoise_target="samples", xi_q=0.0, xi_r=0.0)
-    state = batch["observation"]
+    loss_fn = make_loss(denoise_target="samples")
+    state, params = batch["observation"], list(loss_fn.diffusion.parameters())
     torch.manual_seed(3)
     out = loss_fn(batch)
+    got_grads = torch.autograd.grad(out["loss_diffusion"], params)
     torch.manual_seed(3)
-    goal = loss_fn.diffusion.sample(state, keep_graph=False)
-    expected = loss_fn.diffusion.p_losses(goal.detach(), state)
-    torch.testing.assert_close(out["diffusion_loss"], expected.detach())
-    torch.testing.assert_close(out["goal_mean"], goal.mean(0))
-    params = list(loss_fn.diffusion.parameters())
-    torch.manual_seed(3)
-    got_grads = torch.autograd.grad(loss_fn(batch)["total_loss"], params)
+    goal = loss_fn.diffusion.sample(state, keep_graph=True)
+    detached = loss_fn.diffusion.p_losses(goal.detach(), state)
+    torch.testing.assert_close(out["diffusion_loss"], detached.detach())
+    torch.testing.assert_close(out["goal_mean"], goal.detach().mean(0))
+    torch.testing.assert_close(got_grads, torch.autograd.grad(detached, params, retain_graph=True))
     torch.manual_seed(3)
     goal = loss_fn.diffusion.sample(state, keep_graph=True)  # a target that kept its graph
     through_target = torch.autograd.grad(loss_fn.diffusion.p_losses(goal, state), params)
-    torch.manual_seed(3)
-    goal = loss_fn.diffusion.sample(state, keep_graph=False)
-    detached = torch.autograd.grad(loss_fn.diffusion.p_losses(goal.detach(), state), params)
-    torch.testing.assert_close(got_grads, detached)
     assert not all(torch.allclose(a, b) for a, b in zip(got_grads, through_target))
 
 
