@@ -26,12 +26,13 @@ from torchrl.modules import (
     TanhNormal,
     ValueOperator,
 )
-from torchrl.objectives import LossModule, SACLoss, SoftUpdate
+from torchrl.objectives import LossModule, SoftUpdate
 from torchrl.objectives.value import TD0Estimator
 from torchrl.trainers import ReplayBufferTrainer, TargetNetUpdaterHook, Trainer
 
 from torchrl_dicurl.modules.normalization import FixedNormalizer, NormalizedInputs, RunningNormalizer
 from torchrl_dicurl.objectives.ddpg import ActionPenaltyDDPGLoss
+from torchrl_dicurl.objectives.sac import StackedCriticSACLoss
 from torchrl_dicurl.trainers.hooks import DetachedOptimizationStepper
 from torchrl_dicurl.trainers.run_dir import VerifiedCheckpointRotation
 from torchrl_dicurl.trainers.run_logger import make_logger
@@ -158,7 +159,7 @@ def make_sac_loss(
     tau: float = 0.01,
     alpha_init: float = 0.3,
     alpha_range: tuple[float, float] | None = (0.001, 0.5),
-) -> tuple[SACLoss, SoftUpdate]:
+) -> tuple[StackedCriticSACLoss, SoftUpdate]:
     """TorchRL's SAC loss (twin critics, learned temperature, target entropy ``-|A|``).
 
     Args:
@@ -181,7 +182,7 @@ def make_sac_loss(
         >>> float(loss.target_entropy)  # -|A|
         -2.0
     """
-    loss = SACLoss(
+    loss = StackedCriticSACLoss(
         actor_network=actor,
         qvalue_network=qvalue,
         num_qvalue_nets=2,
@@ -191,8 +192,6 @@ def make_sac_loss(
         max_alpha=None if alpha_range is None else alpha_range[1],
         target_entropy="auto",  # -prod(action shape) = -|A|
         delay_qvalue=True,
-        # on CPU two plain calls of the critic beat one vmapped call (benchmarks/sac_update.py)
-        deactivate_vmap=next(qvalue.parameters()).device.type == "cpu",
     )
     loss.make_value_estimator(gamma=gamma)
     return loss, ForeachSoftUpdate(loss, tau=tau)
