@@ -646,3 +646,26 @@ def test_an_envs_compute_reward_is_applied_per_transition_on_any_batch(batch):
     goal = torch.rand(*batch, 3, generator=gen) * 0.1
     expected = -((achieved - goal).norm(dim=-1, keepdim=True) > 0.05).float()  # FetchReach: 0.05
     torch.testing.assert_close(reward(achieved, goal).float(), expected)
+
+
+def test_constructor_keys_are_the_keys_in_use():
+    transform = CurriculumGoalTransform(FixedProposer(FAR), desired_goal_key="goal", achieved_goal_key="ag",
+                                        task_goal_key="task", reward_key="r", success_key="ok")
+    keys = transform.keys
+    assert (keys.desired_goal, keys.achieved_goal, keys.task_goal, keys.reward, keys.success) == (
+        "goal", "ag", "task", "r", "ok")
+    assert transform.in_keys == ["ag", "goal"]
+    assert transform.out_keys == ["goal", "task", "curriculum_goal_id"]
+
+
+def test_set_keys_keeps_the_keys_set_before():
+    transform = CurriculumGoalTransform(FixedProposer(FAR)).set_keys(desired_goal="goal")
+    transform.set_keys(reward="r")
+    assert (transform.keys.desired_goal, transform.keys.reward) == ("goal", "r")
+
+
+def test_goal_reached_default_radius_is_half_a_unit():
+    from torchrl_dicurl.transforms.curriculum import goal_reached
+
+    achieved = torch.tensor([[0.45, 0.0], [0.55, 0.0]])
+    assert goal_reached(achieved, torch.zeros(2, 2)).squeeze(-1).tolist() == [True, False]

@@ -8,10 +8,14 @@ from tensordict import TensorDict
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
-from torchrl.objectives import SACLoss
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import DDPGLoss, SACLoss
 
+from torchrl_dicurl.envs import make_env
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
+from torchrl_dicurl.objectives.common import agent_q_value
+from torchrl_dicurl.trainers.builders import make_ddpg_networks
 
 OBS_DIM, GOAL_DIM, ACT_DIM, BATCH, N_STEPS = 6, 2, 2, 32, 10
 TARGET = torch.tensor([1.5, -1.0])
@@ -300,3 +304,55 @@ def test_the_achieved_target_denoises_the_batchs_achieved_goals():
     torch.testing.assert_close(out["diffusion_loss"], expected.detach())
     with pytest.raises(ValueError, match="denoise_target"):
         make_loss(denoise_target="buffer")
+
+
+# ------------------------------------------------------------ agent_q_value: Eq. 11's Q(s, g, pi(s, g))
+def q_by_hand(sac, state, goal, **inputs) -> torch.Tensor:
+    """Each critic at the actor's deterministic action, ``(n_critics, *B, 1)``."""
+    td = TensorDict({"observation": state, "desired_goal": goal, **inputs}, batch_size=state.shape[:-1])
+    with set_exploration_type(ExplorationType.DETERMINISTIC), sac.actor_network_params.to_module(sac.actor_network):
+        td = sac.actor_network(td)
+    values = []
+    for params in sac.qvalue_network_params.unbind(0):
+        with params.to_module(sac.qvalue_network):
+            values.append(sac.qvalue_network(td.clone())["state_action_value"])
+    return torch.stack(values)
+
+
+def test_agent_q_value_is_the_critics_at_the_deterministic_action_reduced_as_asked():
+    torch.manual_seed(0)
+    sac = make_sac()
+    with torch.no_grad():  # two different critics, so that the reductions differ
+        sac.qvalue_network_params.apply_(lambda p: p.add_(torch.randn_like(p)))
+    state, goal = torch.randn(16, OBS_DIM), torch.randn(16, GOAL_DIM)
+    by_hand = q_by_hand(sac, state, goal)
+    assert not torch.allclose(by_hand[0], by_hand[1])
+    torch.testing.assert_close(agent_q_value(sac, state, goal), by_hand.min(0).values)
+    torch.testing.assert_close(agent_q_value(sac, state, goal, reduction="mean"), by_hand.mean(0))
+    torch.testing.assert_close(agent_q_value(sac, state, goal, reduction="first"), by_hand[0])
+
+
+def test_agent_q_value_reads_state_and_goal_over_the_contexts_and_other_inputs_from_it():
+    torch.manual_seed(0)
+    critic = MLP(in_features=OBS_DIM + GOAL_DIM + ACT_DIM + 1, out_features=1, num_cells=[32])
+    qvalue = ValueOperator(critic, in_keys=["observation", "desired_goal", "action", ("extra", "x")])
+    sac = SACLoss(make_actor(), qvalue, num_qvalue_nets=2)
+    state, goal, extra = torch.randn(8, OBS_DIM), torch.randn(8, GOAL_DIM), torch.randn(8, 1)
+    context = TensorDict({"observation": torch.randn(8, OBS_DIM), "desired_goal": torch.randn(8, GOAL_DIM),
+                          "extra": {"x": extra}}, [8])
+    value = agent_q_value(sac, state, goal, context=context)
+    torch.testing.assert_close(value, q_by_hand(sac, state, goal, extra={"x": extra}).min(0).values)
+    context["extra", "x"] = extra + 1.0
+    assert not torch.allclose(agent_q_value(sac, state, goal, context=context), value)
+
+
+def test_agent_q_value_of_a_ddpg_agent_is_its_one_critic():
+    # TorchRL's own DDPGLoss, which has no action key (the library's Fetch loss adds one)
+    loss = DDPGLoss(*make_ddpg_networks(make_env("PointUMaze"), hidden_dim=16, num_layers=1))
+    state, goal = torch.randn(5, 6), torch.randn(5, 2)
+    td = TensorDict({"observation": state, "desired_goal": goal}, [5])
+    with loss.actor_network_params.to_module(loss.actor_network):
+        td = loss.actor_network(td)
+    with loss.value_network_params.to_module(loss.value_network):
+        expected = loss.value_network(td)["state_action_value"]
+    torch.testing.assert_close(agent_q_value(loss, state, goal), expected)
