@@ -2,9 +2,9 @@
 
 ``SACLoss`` keeps the critics' parameters stacked (a ``[num_qvalue_nets]`` TensorDict) and
 evaluates them with ``torch.vmap``, or, with ``deactivate_vmap=True``, one plain call per critic
-after swapping its parameters into the module. On this CPU both cost more than the maths: the
-two plain calls spend ~40 % of the update in parameter swaps and small matmuls
-(``benchmarks/results/speed/``). For critics that are an MLP of ``nn.Linear`` layers
+after swapping its parameters into the module. Both cost more than the maths on a CPU: at
+3 x 256 and batch 256 the update took 1.41x a tensor-only one with the plain calls and 1.26x
+with the call below (``benchmarks/results/throughput.md``). For critics that are an MLP of ``nn.Linear`` layers
 (TorchRL's ``MLP``, optionally behind :class:`~torchrl_dicurl.modules.NormalizedInputs`) the
 stacked parameters can be used as they are: ``x_{l+1} = act(b_l + x_l W_l^T)`` for all critics
 at once with ``torch.baddbmm``. Only the critic call changes; every loss term, target and
@@ -103,9 +103,10 @@ class StackedCriticSACLoss(SACLoss):
     """TorchRL's :class:`~torchrl.objectives.SACLoss` (v2) with the critics evaluated by
     :class:`StackedCritics` instead of ``vmap`` or a loop.
 
-    It takes ``SACLoss``'s arguments; the critic must be an MLP of ``nn.Linear`` layers
-    (what :func:`~torchrl_dicurl.trainers.make_sac_networks` builds; see :class:`StackedCritics`). Losses, targets and their
-    gradients are ``SACLoss``'s to floating-point rounding (``tests/test_sac_loss.py``).
+    It takes ``SACLoss``'s arguments; the critic must be an MLP of ``nn.Linear`` layers (what
+    :func:`~torchrl_dicurl.trainers.make_sac_networks` builds; see :class:`StackedCritics`).
+    Losses, targets and their gradients are ``SACLoss``'s to floating-point rounding
+    (``tests/test_sac_loss.py``).
 
     Examples:
         >>> from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator

@@ -160,7 +160,8 @@ def make_sac_loss(
     alpha_init: float = 0.3,
     alpha_range: tuple[float, float] | None = (0.001, 0.5),
 ) -> tuple[StackedCriticSACLoss, SoftUpdate]:
-    """TorchRL's SAC loss (twin critics, learned temperature, target entropy ``-|A|``).
+    """TorchRL's SAC loss (twin critics, learned temperature, target entropy ``-|A|``), as
+    :class:`~torchrl_dicurl.objectives.StackedCriticSACLoss` (both critics in one batched call).
 
     Args:
         actor: the policy from :func:`make_sac_networks`.
