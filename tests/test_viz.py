@@ -25,6 +25,7 @@ from torchrl_dicurl.viz import (
     load_curriculum_episodes,
     load_curriculum_goals,
     load_run,
+    load_summary,
     plot_curriculum_goals,
     plot_diffusion_chain,
     plot_success_by_env,
@@ -74,6 +75,15 @@ def test_cli_writes_every_png(run_dir, tmp_path, capsys):
     assert width > 2 * height  # 11 panels, 6 per row
     height, width = images["umaze_seed0_aim_q_maps.png"].shape[:2]
     assert width > 1.5 * height  # AIM and Q side by side
+
+
+def test_a_run_still_going_plots_from_its_run_json(run_dir, tmp_path, capsys):
+    going = tmp_path / "umaze_seed0"  # what a run has written before it finishes: no summary.json
+    shutil.copytree(run_dir, going, ignore=shutil.ignore_patterns("summary.json"))
+    summary = load_summary(going)
+    assert (summary["env"], summary["method"], summary["seed"], summary["finished"]) == ("PointUMaze", "dicurl", 0, False)
+    written = main([str(going), "--out", str(tmp_path / "plots"), "--resolution", "20", "--dpi", "40"])
+    assert {p.name for p in written} == {"success_curves.png", *(f"umaze_seed0_{kind}.png" for kind in PER_RUN)}
 
 
 def test_cli_help_runs_as_a_module():

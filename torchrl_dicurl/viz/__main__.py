@@ -34,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m torchrl_dicurl.viz", description=DESCRIPTION,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR",
-                        help="a training run's output dir (with summary.json and metrics.csv)")
+                        help="a training run's output dir (metrics.csv and summary.json, or run.json while it runs)")
     parser.add_argument("--out", type=Path, required=True, metavar="PLOTS_DIR",
                         help="directory the PNG files are written to (created if missing)")
     parser.add_argument("--dpi", type=int, default=120, help="PNG resolution (default: %(default)s)")

@@ -37,7 +37,6 @@ __all__ = [
     "run_names",
 ]
 
-REQUIRED_FILES = ("summary.json", "metrics.csv")
 
 
 class NotARunDirError(FileNotFoundError):
@@ -45,7 +44,8 @@ class NotARunDirError(FileNotFoundError):
 
 
 def check_run_dir(run_dir: str | Path) -> Path:
-    """Checks that ``run_dir`` holds a finished run's ``summary.json`` and ``metrics.csv``.
+    """Checks that ``run_dir`` holds a training run: its ``metrics.csv`` and its ``summary.json``
+    (written when the run finishes) or ``run.json`` (written when it starts: a run still going).
 
     Args:
         run_dir: the directory to check.
@@ -65,23 +65,33 @@ def check_run_dir(run_dir: str | Path) -> Path:
     path = Path(run_dir)
     if not path.is_dir():
         raise NotARunDirError(f"{path} is not a directory")
-    missing = [name for name in REQUIRED_FILES if not (path / name).is_file()]
+    missing = []
+    if not (path / "summary.json").is_file() and not (path / "run.json").is_file():
+        missing.append("summary.json (or run.json, for a run still going)")
+    if not (path / "metrics.csv").is_file():
+        missing.append("metrics.csv")
     if missing:
         raise NotARunDirError(
             f"{path} is not a training run dir: no {' or '.join(missing)} "
-            "(torchrl_dicurl.trainers.train writes them; summary.json appears when a run finishes)"
+            "(torchrl_dicurl.trainers.train writes them)"
         )
     return path
 
 
 def load_summary(run_dir: str | Path) -> dict[str, Any]:
-    """The run's ``summary.json`` (``env``, ``method``, ``seed``, ``config``, results).
+    """The run's ``summary.json`` (``env``, ``method``, ``seed``, ``config``, results); for a run
+    still going, the same first four read from its ``run.json``, with ``finished: False``.
 
     Examples:
         >>> load_summary("runs/umaze_seed0")["method"]  # doctest: +SKIP
         'dicurl'
     """
-    return json.loads((check_run_dir(run_dir) / "summary.json").read_text())
+    path = check_run_dir(run_dir)
+    if (path / "summary.json").is_file():
+        return json.loads((path / "summary.json").read_text())
+    config = json.loads((path / "run.json").read_text())["config"]
+    env = config["env"]["name"] if isinstance(config["env"], dict) else config["env"]
+    return {"env": env, "method": config["method"], "seed": config["seed"], "config": config, "finished": False}
 
 
 def latest_checkpoint(run_dir: str | Path) -> Path | None:
