@@ -77,7 +77,7 @@ def test_cli_writes_every_png(run_dir, tmp_path, capsys):
     assert width > 1.5 * height  # AIM and Q side by side
 
 
-def test_a_run_still_going_plots_from_its_run_json(run_dir, tmp_path, capsys):
+def test_a_run_still_going_plots_from_its_run_json(run_dir, tmp_path):
     going = tmp_path / "umaze_seed0"  # what a run has written before it finishes: no summary.json
     shutil.copytree(run_dir, going, ignore=shutil.ignore_patterns("summary.json"))
     summary = load_summary(going)

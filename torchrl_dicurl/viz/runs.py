@@ -38,7 +38,6 @@ __all__ = [
 ]
 
 
-
 class NotARunDirError(FileNotFoundError):
     """A directory lacks the files a finished training run writes."""
 
