@@ -23,7 +23,7 @@ from torchrl_dicurl.curriculum import FinalStateGoalProposer, GoalProposer, Pass
 from torchrl_dicurl.envs import gym_unwrapped
 from torchrl_dicurl.modules.diffusion import GoalDenoiser, GoalDiffusion
 from torchrl_dicurl.transforms import CurriculumGoalTransform, sparse_goal_reward
-from torchrl_dicurl.transforms.curriculum import _tensor_reward, finite_goal_bounds
+from torchrl_dicurl.transforms.curriculum import _tensor_reward, finite_goal_bounds, goal_reached
 
 ENV_GOAL = (3.0, 3.0)
 FAR = (-4.0, 4.0)
@@ -665,7 +665,5 @@ def test_set_keys_keeps_the_keys_set_before():
 
 
 def test_goal_reached_default_radius_is_half_a_unit():
-    from torchrl_dicurl.transforms.curriculum import goal_reached
-
     achieved = torch.tensor([[0.45, 0.0], [0.55, 0.0]])
     assert goal_reached(achieved, torch.zeros(2, 2)).squeeze(-1).tolist() == [True, False]

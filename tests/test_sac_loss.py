@@ -48,7 +48,7 @@ def test_stacked_critics_give_sac_losses_and_gradients(maze_sac):
     with torch.no_grad():
         for p in reference.parameters():
             p.add_(0.05 * torch.randn_like(p))
-        for key, p in reference.target_qvalue_network_params.items(True, True):
+        for p in reference.target_qvalue_network_params.values(True, True):
             p.add_(0.05 * torch.randn_like(p))
     stacked.load_state_dict(reference.state_dict())
     (out_ref, grads_ref), (out, grads) = losses_and_grads(reference, batch), losses_and_grads(stacked, batch)

@@ -153,10 +153,12 @@ class NormalizedInputs(nn.Module):
         """The referenced normalisers."""
         return [None if n is None else n.module for n in self._normalizers]
 
-    def forward(self, *inputs: Tensor) -> Tensor:
+    def normalize(self, *inputs: Tensor) -> list[Tensor]:
+        """The inputs as ``net`` receives them: each through its normaliser, if it has one."""
         normalizers = self.normalizers
-        return self.net(
-            *(x if i >= len(normalizers) or normalizers[i] is None else normalizers[i](x)
-              for i, x in enumerate(inputs))
-        )
+        return [x if i >= len(normalizers) or normalizers[i] is None else normalizers[i](x)
+                for i, x in enumerate(inputs)]
+
+    def forward(self, *inputs: Tensor) -> Tensor:
+        return self.net(*self.normalize(*inputs))
 

@@ -12,12 +12,10 @@ reduction is ``SACLoss``'s own.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
-from torch import Tensor, nn
+from torch import nn
 from torchrl.modules import MLP
 from torchrl.objectives import SACLoss
 
@@ -55,15 +53,16 @@ class StackedCritics:
 
     def __init__(self, qvalue_network: TensorDictModule) -> None:
         net, prefix = qvalue_network.module, ("module",)
-        self.normalizers: Sequence[nn.Module | None] = ()
+        self.inputs: NormalizedInputs | None = None
         if isinstance(net, NormalizedInputs):
-            self.normalizers, net, prefix = net.normalizers, net.net, (*prefix, "net")
+            self.inputs, net, prefix = net, net.net, (*prefix, "net")
         self.layers = _layers(net, prefix)
         self.in_keys = list(qvalue_network.in_keys)
         self.out_key = qvalue_network.out_keys[0]
 
     def __call__(self, td: TensorDictBase, params: TensorDictBase) -> TensorDictBase:
-        x = torch.cat([self._normalized(i, td.get(key)) for i, key in enumerate(self.in_keys)], -1)
+        inputs = [td.get(key) for key in self.in_keys]
+        x = torch.cat(inputs if self.inputs is None else self.inputs.normalize(*inputs), -1)
         n = params.batch_size[0]
         x = x.reshape(1, -1, x.shape[-1]).expand(n, -1, -1)
         for layer in self.layers:
@@ -74,10 +73,6 @@ class StackedCritics:
                 x = torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
         value = x.reshape(n, *td.batch_size, x.shape[-1])
         return TensorDict({self.out_key: value}, batch_size=[n, *td.batch_size], device=td.device)
-
-    def _normalized(self, i: int, x: Tensor) -> Tensor:
-        normalizer = self.normalizers[i] if i < len(self.normalizers) else None
-        return x if normalizer is None else normalizer(x)
 
 
 def _layers(net: nn.Module, prefix: tuple[str, ...]) -> list[tuple[tuple[str, ...], tuple[str, ...]] | nn.Module]:
