@@ -27,8 +27,9 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from torchrl_dicurl.envs import gym_unwrapped
+from torchrl_dicurl.envs import gym_envs
 from torchrl_dicurl.envs.registration import FETCH_HORIZON
+from torchrl_dicurl.trainers import rollout_episodes
 from torchrl_dicurl.viz.runs import NotARunDirError, load_run
 
 OBJECT_REL_POS = slice(6, 9)
@@ -79,10 +80,10 @@ def contact_stats(run: Any, episodes: int = 20) -> dict[str, float]:
         closest gripper-object distance), ``final_distance`` (median final object-goal
         distance) and ``success_rate``.
     """
-    threshold = float(gym_unwrapped(run.eval_env).distance_threshold)
+    threshold = float(gym_envs(run.eval_env)[0].distance_threshold)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        stats = [episode_stats(run.eval_env.rollout(FETCH_HORIZON, run.evaluation.policy), threshold)
-                 for _ in range(episodes)]
+        stats = [episode_stats(episode, threshold)
+                 for episode in rollout_episodes(run.eval_env, run.evaluation.policy, episodes, FETCH_HORIZON)]
     column = {key: [episode[key] for episode in stats] for key in stats[0]}
     return {"moved": statistics.fmean(column["moved"]), "lifted": statistics.fmean(column["lifted"]),
             "closest": statistics.median(column["closest"]),

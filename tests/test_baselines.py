@@ -713,9 +713,9 @@ def test_gradient_trains_in_both_recipes(tiny_config, script):
     run = build_run(tiny_config("method=gradient", "total_steps=300", script=script))
     teacher = run.proposer
     assert isinstance(teacher, GRADIENTGoalProposer) and len(teacher.pair_weights) == 100
-    from torchrl_dicurl.envs import gym_unwrapped
+    from torchrl_dicurl.envs import gym_envs
 
-    desired = torch.as_tensor(gym_unwrapped(run.eval_env).sample_desired_goals(2000), dtype=torch.float32)
+    desired = torch.as_tensor(gym_envs(run.eval_env)[0].sample_desired_goals(2000), dtype=torch.float32)
     assert (torch.cdist(teacher.pair_ends, desired).min(-1).values < 0.1).all()  # the target: desired goals
     assert (teacher.pair_starts.mean(0) - teacher.pair_ends.mean(0)).norm() > 0.1
     teacher.test_every, teacher.return_threshold = 1, -2.0  # every episode passes

@@ -441,7 +441,8 @@ def test_fetch_contact_reads_a_fetch_run_checkpoint(tmp_path):
         assert type(run.proposer).__name__ == "HGGGoalProposer"
         obs = run.eval_env.reset()
         # the slice read as "object relative to gripper" is that: object position - gripper position
-        torch.testing.assert_close(obs["observation"][fc.OBJECT_REL_POS], obs["achieved_goal"] - obs["observation"][:3])
+        torch.testing.assert_close(obs["observation"][..., fc.OBJECT_REL_POS],
+                                   obs["achieved_goal"] - obs["observation"][..., :3])
         stats = fc.contact_stats(run, episodes=3)
     assert 0.0 <= stats["lifted"] <= stats["moved"] <= 1.0 and 0.0 <= stats["success_rate"] <= 1.0
     assert 0.0 <= stats["closest"] <= 0.25  # the hard area's object starts at most ~0.21 m from the gripper
@@ -510,6 +511,18 @@ def test_sac_update_times_both_updates(tmp_path):
     assert result["library_ms_per_update"] > 0 and result["pure_torch_ms_per_update"] > 0
     assert result["update_ratio_vs_pure_torch"] == pytest.approx(
         result["library_ms_per_update"] / result["pure_torch_ms_per_update"], rel=1e-2)
+
+
+def test_evaluation_cost_times_both_evaluations_of_the_same_episodes(tmp_path):
+    """The evaluation benchmark times the batched and the one-by-one evaluation and reports their ratio."""
+    import evaluation_cost
+
+    out = tmp_path / "evaluation.json"
+    result = evaluation_cost.main(["--repeats", "1", "--output", str(out), "eval_episodes=2", "agent.hidden_dim=16"])
+    assert json.loads(out.read_text()) == result
+    assert (result["episodes"], result["max_steps"]) == (2, 100)
+    seconds = result["seconds_per_evaluation"]
+    assert result["one_by_one_over_batched"] == pytest.approx(seconds["one_by_one"] / seconds["batched"], rel=1e-2)
 
 
 def test_the_two_protocols_differ_only_in_the_runs_that_never_reach():

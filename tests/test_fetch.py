@@ -18,7 +18,7 @@ from torchrl.envs.libs.gym import GymEnv
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_dicurl.curriculum import HGGGoalProposer, PassThroughGoalProposer
-from torchrl_dicurl.envs import gym_unwrapped, make_env
+from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env
 from torchrl_dicurl.envs.fetch import GOAL_CENTRE, GOAL_HALF_WIDTH, LIFT_HEIGHT, OBJECT_X_RANGE, OBJECT_Y_OFFSET
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
@@ -318,13 +318,13 @@ def test_smoke_run_of_each_learner(fetch_config, learner, env):
     if learner == "ddpg_her":
         return
     run = build_run(cfg)  # a fresh build of the same config reads the goal bounds
-    low, high = (torch.as_tensor(x, dtype=torch.float32) for x in (gym_unwrapped(run.eval_env).goal_low,
-                                                                     gym_unwrapped(run.eval_env).goal_high))
+    low, high = (torch.as_tensor(x, dtype=torch.float32) for x in (gym_envs(run.eval_env)[0].goal_low,
+                                                                     gym_envs(run.eval_env)[0].goal_high))
     with goals_csv.open() as f:
         goals = torch.tensor([[float(r[f"goal_{i}"]) for i in range(3)] for r in csv.DictReader(f)])
     assert len(goals) and bool(((goals >= low - 1e-5) & (goals <= high + 1e-5)).all())
     if env == "FetchPush":  # Push goals lie on the table: z pinned to it, as the authors' code
-        torch.testing.assert_close(goals[:, 2], torch.full((len(goals),), gym_unwrapped(run.eval_env).height_offset))
+        torch.testing.assert_close(goals[:, 2], torch.full((len(goals),), gym_envs(run.eval_env)[0].height_offset))
     if learner == "hgg":
         assert all(-50.0 <= v <= 0.0 for v in _scalars(cfg.output_dir, "curriculum/hgg_value_mean"))
     else:
@@ -367,9 +367,9 @@ def test_dicurl_selection_cost_on_fetch(fetch_config, selection_cost, start_weig
 
 def test_goal_area_setting_reaches_both_envs(fetch_config, tmp_path):
     run = build_run(fetch_config("env.goal_area=standard"))
-    assert gym_unwrapped(run.train_env).goal_area == gym_unwrapped(run.eval_env).goal_area == "standard"
+    assert gym_unwrapped(run.train_env).goal_area == gym_envs(run.eval_env)[0].goal_area == "standard"
     hard = build_run(fetch_config(f"output_dir={tmp_path / 'hard'}"))  # another task: another run dir
-    assert gym_unwrapped(hard.eval_env).goal_area == "hard"  # the paper's default
+    assert gym_envs(hard.eval_env)[0].goal_area == "hard"  # the paper's default
     with pytest.raises(ValueError, match="goal_area"):
         fetch_config("env.goal_area=easy")
     with pytest.raises(ValueError, match="not env.kwargs.goal_area"):

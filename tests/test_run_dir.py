@@ -120,13 +120,13 @@ def test_a_run_stopped_mid_episode_and_resumed_is_the_uninterrupted_run(tiny_con
 
 
 def test_a_resume_that_cannot_continue_the_episode_ends_it_and_restores_the_envs_generators(tiny_config, monkeypatch):
-    from torchrl_dicurl.envs import gym_unwrapped
+    from torchrl_dicurl.envs import gym_envs, gym_unwrapped
 
     # an env without get_state / set_state
     monkeypatch.setattr(EpisodeInProgress, "supported", property(lambda self: False))
     first = build_run(tiny_config("total_steps=150", "checkpoint_every_steps=150"))  # 100-step episodes
     first.trainer.train()  # the checkpoint at 150 cuts the second episode after 50 steps
-    eval_rng = gym_unwrapped(first.eval_env).np_random.bit_generator.state
+    eval_rng = [env.np_random.bit_generator.state for env in gym_envs(first.eval_env)]
     train_rng = gym_unwrapped(first.train_env).np_random.bit_generator.state
     assert not first.replay_buffer.storage.get(149)["next", "done"].any()
 
@@ -136,13 +136,13 @@ def test_a_resume_that_cannot_continue_the_episode_ends_it_and_restores_the_envs
 
     second = build_run(tiny_config("total_steps=300", "checkpoint_every_steps=150"))
     assert resume_if_possible(second) and second.trainer.collected_frames == 150
-    assert gym_unwrapped(second.eval_env).np_random.bit_generator.state == eval_rng
+    assert [env.np_random.bit_generator.state for env in gym_envs(second.eval_env)] == eval_rng
     assert gym_unwrapped(second.train_env).np_random.bit_generator.state == train_rng
     cut = second.replay_buffer.storage.get(149)
     assert cut["next", "truncated"].all() and cut["next", "done"].all()  # HER will not join it to the next
     second.trainer.train()
     pool = second.trainer._modules["curriculum"].pool
-    horizon = gym_unwrapped(second.eval_env).maze.horizon
+    horizon = gym_unwrapped(second.train_env).maze.horizon
     assert [len(ep["observation"]) for ep in pool.episodes] == [horizon, horizon]  # 0-100 and 150-250; 100-150 dropped
     stored = second.replay_buffer.storage[:300]
     assert stored["next", "done"].squeeze(-1).nonzero().squeeze(-1).tolist() == [99, 149, 249]

@@ -300,7 +300,7 @@ def test_training_episodes_run_to_the_time_limit_with_residual_goals(tiny_config
     stored = run.trainer._modules["replay_buffer"].replay_buffer[:]
     assert not stored["next", "terminated"].any()  # reaching a goal no longer ends the episode
     ends = stored["next", "done"].squeeze(-1).nonzero().squeeze(-1)
-    horizon = gym_unwrapped(run.eval_env).maze.horizon
+    horizon = gym_unwrapped(run.train_env).maze.horizon
     assert len(ends) >= 3 and (ends.diff() == horizon).all()
 
 

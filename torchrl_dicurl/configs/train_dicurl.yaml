@@ -10,6 +10,8 @@ defaults:
   - preset: null
   - _self_
 
+batched_eval: true  # the test episodes all at once (TrainConfig's default keeps older runs' one-by-one)
+
 hydra:
   run:
     dir: ${output_dir}

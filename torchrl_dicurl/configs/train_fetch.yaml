@@ -10,6 +10,7 @@ method: ddpg_her
 output_dir: outputs/fetch
 checkpoint_every_steps: 10000
 eval_every_steps: 2500
+batched_eval: true  # the test episodes all at once (TrainConfig's default keeps older runs' one-by-one)
 
 hydra:
   run:

@@ -7,7 +7,7 @@ imported only when one is made). See ``docs/envs.md`` and ``docs/fetch.md``.
 """
 from __future__ import annotations
 
-from torchrl_dicurl.envs.factory import gym_unwrapped, make_env
+from torchrl_dicurl.envs.factory import gym_envs, gym_unwrapped, make_env, make_serial_env
 from torchrl_dicurl.envs.layouts import AGENT_RADIUS, MAZES, N_MAZE, SPIRAL_MAZE, U_MAZE, MazeSpec, get_maze
 from torchrl_dicurl.envs.point_maze import SUCCESS_DISTANCE, PointMazeEnv
 from torchrl_dicurl.envs.registration import register_envs
@@ -24,7 +24,9 @@ __all__ = [
     "SUCCESS_DISTANCE",
     "U_MAZE",
     "get_maze",
+    "gym_envs",
     "gym_unwrapped",
     "make_env",
+    "make_serial_env",
     "register_envs",
 ]

@@ -1,17 +1,21 @@
 """TorchRL factory for the point mazes and the Fetch variants."""
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
+import numpy as np
 import torch
 from torchrl.data import Unbounded
-from torchrl.envs import Compose, DoubleToFloat, StepCounter, TransformedEnv, default_info_dict_reader
+from torchrl.envs import (
+    Compose, DoubleToFloat, EnvBase, SerialEnv, StepCounter, TransformedEnv, default_info_dict_reader,
+)
 from torchrl.envs.libs.gym import GymEnv
 
 from torchrl_dicurl.envs.layouts import get_maze
 from torchrl_dicurl.envs.registration import FETCH_TASKS, register_envs
 
-__all__ = ["gym_unwrapped", "make_env"]
+__all__ = ["gym_envs", "gym_unwrapped", "make_env", "make_serial_env"]
 
 
 def make_env(
@@ -88,11 +92,70 @@ def _fetch_id(name: str) -> str | None:
     return None
 
 
+def make_serial_env(
+    name: str,
+    num_envs: int,
+    *,
+    seed: int | None = None,
+    device: str | torch.device = "cpu",
+    **env_kwargs,
+) -> SerialEnv:
+    """``num_envs`` :func:`make_env` envs stepped together in this process.
+
+    A TorchRL :class:`~torchrl.envs.SerialEnv`: one policy call per step serves every env,
+    and a rollout with ``break_when_all_done=True`` stops stepping each env at its own end.
+    Each env gets its own seed, drawn from ``numpy.random.SeedSequence(seed)``, so the envs'
+    episodes are independent streams and no env repeats another run's seed.
+
+    Args:
+        name: as :func:`make_env`'s.
+        num_envs: how many envs.
+
+    Keyword Args:
+        seed (int, optional): the root of the envs' seeds (``None``: unseeded).
+        device: as :func:`make_env`'s.
+        **env_kwargs: passed to every :func:`make_env`.
+
+    Examples:
+        >>> envs = make_serial_env("PointUMaze", 3, seed=0)
+        >>> envs.reset()["achieved_goal"].shape
+        torch.Size([3, 2])
+        >>> len(gym_envs(envs))
+        3
+    """
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be positive, got {num_envs}")
+    seeds = np.random.SeedSequence(seed).generate_state(num_envs) if seed is not None else [None] * num_envs
+    make_one = partial(make_env, name, device=device, **env_kwargs)
+    return SerialEnv(num_envs, make_one, create_env_kwargs=[{"seed": None if s is None else int(s)} for s in seeds])
+
+
 def gym_unwrapped(env: TransformedEnv) -> Any:
     """The gymnasium env behind a :func:`make_env` env (goal bounds, goal samplers).
+
+    Raises:
+        TypeError: ``env`` is a batched env (:func:`make_serial_env`): it holds several, see
+            :func:`gym_envs`.
 
     Examples:
         >>> gym_unwrapped(make_env("PointUMaze")).goal_high
         array([10., 10.])
     """
+    if env.batch_size:
+        raise TypeError(f"{type(env).__name__} of batch size {tuple(env.batch_size)} holds several gymnasium envs: "
+                        "use gym_envs(env)")
     return env.base_env._env.unwrapped
+
+
+def gym_envs(env: EnvBase) -> list[Any]:
+    """The gymnasium envs behind a :func:`make_env` or :func:`make_serial_env` env, in order.
+
+    Examples:
+        >>> [type(e).__name__ for e in gym_envs(make_env("PointUMaze"))]
+        ['PointMazeEnv']
+    """
+    if isinstance(env, SerialEnv):
+        if env.is_closed:
+            env.start()
+        return [gym_unwrapped(sub) for sub in env._envs]  # TorchRL has no public accessor for them
+    return [gym_unwrapped(env)]

@@ -27,6 +27,7 @@ from torchrl_dicurl.trainers.hooks import (
     EpisodeInProgress,
     EvaluationHook,
     NormalizerHook,
+    rollout_episodes,
 )
 from torchrl_dicurl.trainers.runner import summarize, train, train_run
 from torchrl_dicurl.trainers.success import steps_to_success, success_summary, sustained_success_step
@@ -50,6 +51,7 @@ __all__ = [
     "build_run",
     "compose_config",
     "register_algorithm2",
+    "rollout_episodes",
     "steps_to_success",
     "success_summary",
     "sustained_success_step",

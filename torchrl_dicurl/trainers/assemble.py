@@ -44,7 +44,7 @@ from torchrl_dicurl.curriculum import (
 from torchrl_dicurl.curriculum.teachers.currot import CURROT_PARTICLES
 from torchrl_dicurl.curriculum.teachers.gradient import GRADIENT_POINTS
 from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool, make_her_replay_buffer, stored_reward
-from torchrl_dicurl.envs import gym_unwrapped, make_env
+from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env, make_serial_env
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
 from torchrl_dicurl.trainers.algorithm import Algorithm2Hooks, register_algorithm2
@@ -155,7 +155,10 @@ def make_task(cfg: TrainConfig) -> Task:
     if cfg.curriculum.residual_goals:
         train_kwargs["terminate_on_success"] = False  # the episode goes on past any goal
     env = make_env(cfg.env.name, seed=cfg.seed, device=cfg.device, **train_kwargs)
-    eval_env = make_env(cfg.env.name, seed=cfg.seed + 10_000, device=cfg.device, **kwargs)
+    if cfg.batched_eval:
+        eval_env = make_serial_env(cfg.env.name, cfg.eval_episodes, seed=cfg.seed + 10_000, device=cfg.device, **kwargs)
+    else:
+        eval_env = make_env(cfg.env.name, seed=cfg.seed + 10_000, device=cfg.device, **kwargs)
     gym = gym_unwrapped(env)
     spec = env.observation_spec
     return Task(
@@ -165,13 +168,20 @@ def make_task(cfg: TrainConfig) -> Task:
     )
 
 
+def eval_generators(eval_env: EnvBase) -> dict[str, Any]:
+    """The eval env's gymnasium envs by the names :class:`EnvRandomState` checkpoints them under:
+    ``eval`` for one env, ``eval/<i>`` for each env of a batched one."""
+    envs = gym_envs(eval_env)
+    return {"eval": envs[0]} if not eval_env.batch_size else {f"eval/{i}": env for i, env in enumerate(envs)}
+
+
 def curriculum_goal_box(task: Any) -> tuple[np.ndarray, np.ndarray]:
     """The box curriculum goals are clipped to: the task's goal box, with z pinned to the
     table surface where no goal is lifted (FetchPush), as the authors' Fetch code, which
     generates only x, y there and copies z from the desired goal.
 
     Examples:
-        >>> from torchrl_dicurl.envs import gym_unwrapped, make_env
+        >>> from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env, make_serial_env
         >>> low, high = curriculum_goal_box(gym_unwrapped(make_env("FetchPush")))
         >>> bool(low[2] == high[2]), bool(low[1] < high[1])
         (True, True)
@@ -187,7 +197,7 @@ def max_initial_distance(task: Any, n: int = 1000) -> float:
     object, or a maze's start) and its goal, over ``n`` draws.
 
     Examples:
-        >>> from torchrl_dicurl.envs import gym_unwrapped, make_env
+        >>> from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env, make_serial_env
         >>> d = max_initial_distance(gym_unwrapped(make_env("FetchPush", seed=0)))
         >>> 0.2 < d < 0.7
         True
@@ -517,7 +527,7 @@ def build_run(cfg: TrainConfig) -> Run:
         ),
     )
     register_algorithm2(trainer, hooks)
-    EnvRandomState({"train": task.gym, "eval": gym_unwrapped(task.eval_env)}).register(trainer)
+    EnvRandomState({"train": task.gym, **eval_generators(task.eval_env)}).register(trainer)
     cuts = [replay_buffer.end_newest_episode, hooks.curriculum.drop_open_episodes]
     if hooks.aim is not None:
         cuts.append(hooks.aim.end_newest_episode)

@@ -258,6 +258,11 @@ class TrainConfig:
         progress_bar, logger: ``logger`` is ``"csv"``, ``"tensorboard"`` or ``"wandb"``.
         checkpoint_every_steps, resume: checkpointing.
         eval_every_steps, eval_episodes: deterministic test episodes on the true desired goal.
+        batched_eval: run the ``eval_episodes`` episodes at once, in a serial env of that many
+            envs (one policy call per step for all; their start states are other draws than
+            those of episodes run one after another). ``False`` (the behaviour before this
+            setting existed, so that older runs resume as they ran) runs them one after
+            another; the Hydra configs ``train_dicurl`` and ``train_fetch`` set ``True``.
         stop_at_success, stop_margin_steps: end the run ``stop_margin_steps`` env steps after
             the first evaluation reaching ``stop_at_success`` (e.g. 1.0 and 5,000: five more
             evaluations show whether the success holds).
@@ -284,6 +289,7 @@ class TrainConfig:
     resume: bool = True
     eval_every_steps: int = 1_000
     eval_episodes: int = 10
+    batched_eval: bool = False
     stop_at_success: float | None = None
     stop_margin_steps: int = 0
     env: EnvConfig = field(default_factory=EnvConfig)

@@ -8,7 +8,8 @@ Each hook does one line of the algorithm and owns the optimiser it needs, so the
   feedback after every batch, a refresh every ``teacher.refresh_every`` finished episodes
   (DiCuRL: Algorithm 1 + Eq. 11-12);
 - :class:`AIMHook`: Eq. 4, a few AIM-potential steps every K env steps;
-- :class:`EvaluationHook`: lines 15-21, test rollouts on the env's true desired goal;
+- :class:`EvaluationHook`: lines 15-21, test rollouts on the env's true desired goal
+  (:func:`rollout_episodes`: one after another, or all at once in a batched env);
 - :class:`NormalizerHook`: running observation/goal statistics for DDPG + HER;
 - :class:`EnvRandomState` and :class:`EpisodeInProgress`: what a checkpoint must hold
   besides TorchRL's for a resumed run to be the run it continues.
@@ -294,6 +295,10 @@ class EnvRandomState(TrainerHookBase):
         return {name: env.np_random.bit_generator.state for name, env in self.envs.items()}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        missing = sorted(self.envs.keys() - state_dict.keys())
+        if missing:
+            raise KeyError(f"the checkpoint holds no generator for the envs {missing} (it holds {sorted(state_dict)}); "
+                           "was it written with other eval settings (batched_eval, eval_episodes)?")
         for name, env in self.envs.items():
             env.np_random.bit_generator.state = state_dict[name]
 
@@ -546,6 +551,35 @@ class AIMHook(TrainerHookBase):
         trainer.register_module(name, self)
 
 
+def rollout_episodes(env: EnvBase, policy: Callable[[TensorDictBase], TensorDictBase], episodes: int,
+                     max_steps: int) -> list[TensorDictBase]:
+    """``episodes`` rollouts of ``policy`` in ``env``, each cut at its end (at most ``max_steps``).
+
+    An env of batch size ``[n]`` (:func:`~torchrl_dicurl.envs.make_serial_env`) runs ``n``
+    episodes at once, one policy call per step for all of them; each env stops at its own end
+    (TorchRL's partial steps: ``break_when_all_done``) and its episode is cut there. An unbatched
+    env runs them one after another.
+
+    Examples:
+        >>> from torchrl_dicurl.envs import make_serial_env
+        >>> [len(ep) for ep in rollout_episodes(make_serial_env("PointUMaze", 2, seed=0), None, 3, 5)]
+        [5, 5, 5]
+    """
+    if len(env.batch_size) > 1:
+        raise ValueError(f"rollout_episodes takes an env of batch size [] or [n], got {list(env.batch_size)}")
+    found: list[TensorDictBase] = []
+    while len(found) < episodes:
+        if not env.batch_size:
+            found.append(env.rollout(max_steps, policy, break_when_any_done=True))
+            continue
+        rollout = env.rollout(max_steps, policy, break_when_any_done=False, break_when_all_done=True)
+        for episode in rollout.unbind(0):
+            # after its end, an env's entries repeat its last step: cut at the first done
+            done = episode["next", "done"].reshape(len(episode), -1).any(-1)
+            found.append(episode[: int(done.nonzero()[0]) + 1] if done.any() else episode)
+    return found[:episodes]
+
+
 class EvaluationHook(TrainerHookBase):
     """Test rollouts on the env's true desired goal with deterministic actions (lines 15-21).
 
@@ -555,7 +589,8 @@ class EvaluationHook(TrainerHookBase):
     ``success_at="final"``.
 
     Args:
-        env: the evaluation env.
+        env: the evaluation env: unbatched (episodes one after another) or of batch size
+            ``[n]`` (``n`` episodes at once, see :func:`rollout_episodes`).
         policy: the SAC actor.
         every_steps: period in env steps (authors: 1000).
         episodes: rollouts per evaluation (authors: 10).
@@ -612,11 +647,10 @@ class EvaluationHook(TrainerHookBase):
         """Runs ``episodes`` deterministic rollouts and returns success rate and distance."""
         successes, distances = [], []
         with set_exploration_type(ExplorationType.DETERMINISTIC):
-            for _ in range(self.episodes):
-                rollout = self.env.rollout(self.max_steps, self.policy, break_when_any_done=True)
-                success = rollout["next", self.success_key]
+            for episode in rollout_episodes(self.env, self.policy, self.episodes, self.max_steps):
+                success = episode["next", self.success_key]
                 successes.append((success[-1] if self.success_at == "final" else success).any().item())
-                final = rollout[-1]["next"]
+                final = episode[-1]["next"]
                 distances.append((final["achieved_goal"] - final["desired_goal"]).norm().item())
         return {
             "success_rate": sum(successes) / len(successes),
