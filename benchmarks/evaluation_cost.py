@@ -16,7 +16,6 @@ maze's whole horizon, as most evaluations of a run do before its first success.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import statistics
 import tempfile
@@ -27,6 +26,7 @@ import torch
 
 from torchrl_dicurl.envs import make_env, make_serial_env
 from torchrl_dicurl.trainers import EvaluationHook, build_run, compose_config
+from reporting import report  # benchmarks/ holds scripts, not a package
 
 LOGGER = logging.getLogger(__name__)
 
@@ -63,10 +63,7 @@ def main(argv: list[str] | None = None) -> dict:
         "env": cfg.env.name, "episodes": cfg.eval_episodes, "max_steps": run.evaluation.max_steps,
         "overrides": args.overrides, "threads": args.threads, "repeats": args.repeats,
     }
-    LOGGER.info("%s", json.dumps(result, indent=1))
-    if args.output is not None:
-        args.output.write_text(json.dumps(result, indent=1) + "\n")
-    return result
+    return report(result, args.output)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ Exit status 1 when anything sits on another device.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import platform
 import subprocess
@@ -26,6 +25,7 @@ import torch
 from tensordict import TensorDictBase
 
 from torchrl_dicurl.trainers import Run, build_run, compose_config
+from reporting import report  # benchmarks/ holds scripts, not a package
 
 LOGGER = logging.getLogger(__name__)
 REPO = Path(__file__).resolve().parents[1]
@@ -94,9 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     if not args.no_baseline and args.device != "cpu":
         result["cpu_env_steps_per_s"] = round(timed_run("cpu", args.steps, args.overrides)[0], 2)
-    LOGGER.info("%s", json.dumps(result, indent=1))
-    if args.output is not None:
-        args.output.write_text(json.dumps(result, indent=1) + "\n")
+    report(result, args.output)
     return 1 if before or after else 0
 
 

@@ -20,7 +20,6 @@ The ratio ``library / pure_torch`` is the issue's ``update_ratio_vs_pure_torch``
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import statistics
@@ -33,6 +32,7 @@ from tensordict import TensorDictBase
 from torch import Tensor, nn
 
 from torchrl_dicurl.trainers import build_run, compose_config
+from reporting import report  # benchmarks/ holds scripts, not a package
 
 LOGGER = logging.getLogger(__name__)
 GRID = ("agent.hidden_dim=256", "agent.batch_size=256")
@@ -176,10 +176,7 @@ def main(argv: list[str] | None = None) -> dict:
         "rounds_ms": {name: [round(1000 * x, 3) for x in t] for name, t in times.items()},
         "overrides": args.overrides, "threads": args.threads, "steps": args.steps, "repeats": args.repeats,
     }
-    LOGGER.info("%s", json.dumps(result, indent=1))
-    if args.output is not None:
-        args.output.write_text(json.dumps(result, indent=1) + "\n")
-    return result
+    return report(result, args.output)
 
 
 def pure_sac_like(run) -> PureSAC:

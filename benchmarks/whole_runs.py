@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import logging
 from pathlib import Path
+from reporting import report  # benchmarks/ holds scripts, not a package
 
 LOGGER = logging.getLogger(__name__)
 
@@ -43,10 +43,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args(argv)
     result = {name: pair_ratio(Path(a), Path(b)) for name, a, b in args.pair}
-    LOGGER.info("%s", json.dumps(result, indent=1))
-    if args.output is not None:
-        args.output.write_text(json.dumps(result, indent=1) + "\n")
-    return result
+    return report(result, args.output)
 
 
 if __name__ == "__main__":
