@@ -122,8 +122,7 @@ def main() -> None:
         scale = EPISODES_PER_10K_STEPS / args.episodes
         results[method] = {f"{kind}_s_per_10k_steps": round(seconds * scale, 4) for kind, seconds in spent.items()}
         results[method]["total_s_per_10k_steps"] = round(sum(spent.values()) * scale, 4)
-        task.env.close()
-        task.eval_env.close()
+        task.close()
     report = {
         "command": shlex.join(["python", "benchmarks/teacher_cost.py", *sys.argv[1:]]),
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

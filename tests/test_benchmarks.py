@@ -552,3 +552,32 @@ def test_teacher_cost_times_every_kind_of_call(tmp_path, monkeypatch):
     assert set(results) == {"currot", "plr"}
     assert results["currot"]["refresh_s_per_10k_steps"] > 0  # 60 episodes: one refresh every 50
     assert "refresh_s_per_10k_steps" not in results["plr"] and results["plr"]["update_s_per_10k_steps"] > 0
+
+
+def test_paper_figures_draw_the_committed_runs_and_name_the_missing(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+    import paper_figures as pf
+
+    results = tmp_path / "results"
+    for seed, rates in enumerate([[0, 1, 1], [0, 0, 1]]):
+        run = results / "grid" / "dicurl" / f"seed{seed}"
+        run.mkdir(parents=True)
+        (run / "metrics.csv").write_text("env_steps,success_rate\n" + "".join(f"{1000 * i},{r}\n" for i, r in enumerate(rates, 1)))
+        (run / "summary.json").write_text(json.dumps({"env": "PointUMaze", "method": "dicurl", "seed": seed}))
+    (results / "grid" / "dicurl" / "seed0" / "curriculum_goals.csv").write_text(
+        "env_steps,update,goal_0,goal_1\n1000,1,0.0,1.0\n2000,2,5.0,5.0\n3000,3,8.0,8.0\n")
+    figure = pf.PaperFigure("fig_test", "a test figure", [
+        pf.CurvePanel("U", {"DiCuRL": "grid/dicurl", "plain SAC": "grid/plain_sac"}),
+        pf.CurvePanel("Spiral", {"DiCuRL": "spiral/dicurl"}),
+        pf.GoalsPanel("DiCuRL goals", "PointUMaze", "grid/dicurl/seed0"),
+    ])
+    fig = pf.draw_figure(figure, results)
+    curves, spiral, goals = fig.axes[:3]
+    assert [t.get_text() for t in curves.get_legend().get_texts()] == ["DiCuRL (2 seeds, 0 held >= 0.9)"]
+    assert any(t.get_text() == "not run: plain SAC" for t in curves.texts)
+    assert not spiral.axison and any("no committed runs:\nDiCuRL" == t.get_text() for t in spiral.texts)
+    assert len(goals.collections[0].get_offsets()) == 3
+    plt.close(fig)
+    monkeypatch.setattr(pf, "FIGURES", [figure])
+    assert [p.name for p in pf.main(["--out", str(tmp_path / "out"), "--results", str(results)])] == ["fig_test.png"]
+    assert (tmp_path / "out" / "fig_test.png").stat().st_size > 0

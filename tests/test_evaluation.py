@@ -12,6 +12,7 @@ from tensordict.nn import TensorDictModule
 
 from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env, make_serial_env
 from torchrl_dicurl.trainers import EnvRandomState, EvaluationHook, TrainConfig, build_run, rollout_episodes
+from torchrl_dicurl.trainers.assemble import make_task
 from torchrl_dicurl.trainers.run_dir import RunDirError
 
 SEED = 3
@@ -107,6 +108,16 @@ def test_the_run_evaluates_in_a_serial_env_and_checkpoints_each_of_its_generator
     assert len(set(before)) == 3
     one_by_one = build_run(tiny_config("batched_eval=false", "output_dir=" + str(Path(run.cfg.output_dir) / "seq")))
     assert not one_by_one.eval_env.batch_size and sorted(one_by_one.trainer._modules["env_rng"].envs) == ["eval", "train"]
+
+
+def test_a_task_closes_both_envs_whether_or_not_its_serial_env_ever_ran(tiny_config):
+    cfg = tiny_config("eval_episodes=2")
+    never_ran, ran = make_task(cfg), make_task(cfg)
+    ran.eval_env.reset()
+    for task in (never_ran, ran):
+        task.close()  # a SerialEnv that never started counts as closed: closing it again would raise
+        assert task.env.is_closed and task.eval_env.is_closed
+        task.close()
 
 
 def test_a_checkpoint_without_an_envs_generator_is_refused_by_name():

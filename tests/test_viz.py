@@ -155,7 +155,7 @@ def test_success_curves_group_seeds_by_env_and_method(run_dir, tmp_path):
     ]
     assert group_runs(dirs) == {("PointUMaze", "dicurl"): dirs[:2], ("PointUMaze", "sac"): dirs[2:]}
     (ax,) = plot_success_by_env(dirs).axes
-    assert [line.get_label() for line in ax.get_lines()] == ["dicurl (2 seeds)", "sac (1 seeds)"]
+    assert [line.get_label() for line in ax.get_lines()] == ["dicurl (2 seeds, 0 held >= 0.9)", "sac (1 seed, 0 held >= 0.9)"]
     written = write_plots(dirs, tmp_path / "plots", dpi=40)  # no checkpoints, no curriculum file
     assert [p.name for p in written] == ["success_curves.png"]
 
@@ -195,3 +195,40 @@ def test_success_band_holds_a_run_that_stopped_at_success_and_cuts_at_an_unfinis
     steps, mean, _ = success_band([solved, longer, short])
     assert steps.tolist() == [1000, 2000, 3000]
     assert np.allclose(mean, [0.0, 0.4, 0.6333333])
+
+
+def _metrics_run(directory: Path, rates, summary: dict | None = None) -> Path:
+    """A run dir with one evaluation per 1,000 steps at ``rates`` and, if given, a summary."""
+    directory.mkdir(parents=True)
+    (directory / "metrics.csv").write_text(
+        "env_steps,success_rate\n" + "".join(f"{1000 * i},{r}\n" for i, r in enumerate(rates, 1)))
+    base = {"env": "PointUMaze", "method": "dicurl", "seed": 0}
+    (directory / "summary.json").write_text(json.dumps({**base, **(summary or {})}))
+    return directory
+
+
+def test_sustained_steps_read_the_summary_and_compute_what_it_lacks(tmp_path):
+    from torchrl_dicurl.viz import sustained_steps
+
+    held = [0, 1, 0, 1, 1, 1, 1, 1]
+    recorded = _metrics_run(tmp_path / "recorded", held, {"steps_to_sustained_success_0.9": 7000})
+    older = _metrics_run(tmp_path / "older", held)  # no field: computed from metrics.csv, from 4,000
+    fell_back = _metrics_run(tmp_path / "fell_back", [0, 1, 1, 1, 1, 0])  # 4 in a row, then 0
+    stopped = _metrics_run(tmp_path / "stopped", [0, 0, 1, 1, 1])  # stopped after 3: its future is unknown
+    assert sustained_steps([recorded, older, fell_back, stopped]) == [7000, 4000, None, None]
+
+
+def test_success_curves_mark_where_each_seed_starts_to_hold(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from torchrl_dicurl.viz import plot_success_curves
+
+    holds = _metrics_run(tmp_path / "holds", [0, 0, 1, 1, 1, 1, 1, 1])  # holds from 3,000
+    falls = _metrics_run(tmp_path / "falls", [0, 1, 0, 0, 0, 0, 0, 0])  # a first hit that falls back
+    ax = plot_success_curves({"DiCuRL": [holds, falls]})
+    curve, marks = ax.get_lines()
+    assert marks.get_marker() == "v" and marks.get_xdata().tolist() == [3000]
+    assert marks.get_ydata().tolist() == [0.5]  # on the mean curve: one seed at 1, one at 0
+    assert marks.get_color() == curve.get_color()
+    assert ax.get_legend().get_texts()[0].get_text() == "DiCuRL (2 seeds, 1 held >= 0.9)"
+    plt.close(ax.figure)

@@ -91,6 +91,12 @@ class Task:
     horizon: int
     distance_threshold: float
 
+    def close(self) -> None:
+        """Closes both envs; a batched eval env that never ran is closed already and left alone."""
+        for env in (self.env, self.eval_env):
+            if not env.is_closed:
+                env.close()
+
     def desired_goals(self, n: int) -> torch.Tensor:
         """``(n, d)`` float32 samples of the task's desired goals."""
         return torch.as_tensor(self.gym.sample_desired_goals(n), dtype=torch.float32)

@@ -14,7 +14,7 @@ from torchrl_dicurl.viz.curriculum import (
     plot_trained_goals,
     pool_states,
 )
-from torchrl_dicurl.viz.curves import load_metrics, plot_success_curves, success_band
+from torchrl_dicurl.viz.curves import load_metrics, plot_success_curves, success_band, sustained_steps
 from torchrl_dicurl.viz.maps import (
     aim_reward_map,
     goal_grid,
@@ -67,5 +67,6 @@ __all__ = [
     "run_method",
     "sac_q_function",
     "success_band",
+    "sustained_steps",
     "write_plots",
 ]

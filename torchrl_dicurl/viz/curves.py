@@ -7,6 +7,11 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from torchrl_dicurl.trainers.success import sustained_success_step
+from torchrl_dicurl.viz.runs import load_summary
+
+SUSTAINED_KEY = "steps_to_sustained_success_0.9"
+
 
 def load_metrics(run_dir: str | Path) -> dict[str, np.ndarray]:
     """Reads a run's ``metrics.csv`` into column arrays.
@@ -55,6 +60,35 @@ def success_band(run_dirs: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray
     return steps, rates.mean(axis=0), rates.std(axis=0)
 
 
+def sustained_steps(run_dirs: Sequence[str | Path]) -> list[int | None]:
+    """Each run's first step from which test success stays at 0.9 or more (5 evaluations).
+
+    The value ``summary.json`` records; for a run that records none (one still going, or one
+    older than the field) it is computed from ``metrics.csv`` as for a run stopped early, so
+    what came after its last evaluation is not assumed. ``None``: never sustained.
+
+    Examples:
+        >>> import json, tempfile, pathlib
+        >>> d = pathlib.Path(tempfile.mkdtemp())
+        >>> rates = [0, 1, 0.9, 1, 1, 1, 0.5]
+        >>> _ = (d / "metrics.csv").write_text("env_steps,success_rate\\n" + "".join(
+        ...     f"{1000 * i},{r}\\n" for i, r in enumerate(rates, 1)))
+        >>> _ = (d / "summary.json").write_text(json.dumps({"env": "PointUMaze", "method": "dicurl", "seed": 0}))
+        >>> sustained_steps([d])  # a summary without the field: from metrics.csv
+        [2000]
+    """
+    found = []
+    for run_dir in run_dirs:
+        summary = load_summary(run_dir)
+        if SUSTAINED_KEY in summary:
+            found.append(summary[SUSTAINED_KEY])
+            continue
+        metrics = load_metrics(run_dir)
+        history = [{"env_steps": s, "success_rate": r} for s, r in zip(metrics["env_steps"], metrics["success_rate"])]
+        found.append(sustained_success_step(history, 0.9, 5, run_complete=False))
+    return found
+
+
 def _success_at(run: dict[str, np.ndarray], steps: np.ndarray) -> np.ndarray:
     """The run's success rate at ``steps``, held at its last value past its end."""
     index = np.searchsorted(run["env_steps"], steps).clip(max=len(run["env_steps"]) - 1)
@@ -67,6 +101,10 @@ def plot_success_curves(
     title: str | None = None,
 ) -> plt.Axes:
     """Draws one mean curve with a +-1 std band per group of runs (a method's seeds).
+
+    A triangle on the curve marks each seed's :func:`sustained_steps` (where its success
+    starts to hold at 0.9 or more), and the legend counts those seeds: a first hit that falls
+    back is visible as a curve without a mark.
 
     Args:
         groups: label -> run directories (one per seed).
@@ -83,8 +121,12 @@ def plot_success_curves(
         _, ax = plt.subplots(figsize=(5, 3.5))
     for label, run_dirs in groups.items():
         steps, mean, std = success_band(run_dirs)
-        ax.plot(steps, mean, label=f"{label} ({len(run_dirs)} seeds)")
-        ax.fill_between(steps, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.25)
+        held = [step for step in sustained_steps(run_dirs) if step is not None]
+        (line,) = ax.plot(steps, mean, label=f"{label} ({len(run_dirs)} seed{'s' * (len(run_dirs) != 1)}, {len(held)} held >= 0.9)")
+        ax.fill_between(steps, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.25, color=line.get_color())
+        if held:  # where each seed's success starts to hold, on the mean curve
+            ax.plot(held, np.interp(held, steps, mean), "v", color=line.get_color(), markersize=7,
+                    markeredgecolor="black")
     ax.set_xlabel("env steps")
     ax.set_ylabel("test success rate")
     ax.set_ylim(-0.02, 1.02)

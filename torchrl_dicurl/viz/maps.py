@@ -25,7 +25,7 @@ from torch import Tensor
 
 from torchrl_dicurl.objectives.common import agent_q_value
 from torchrl_dicurl.trainers.assemble import Run
-from torchrl_dicurl.envs import get_maze
+from torchrl_dicurl.envs import get_maze, gym_unwrapped
 from torchrl_dicurl.viz.maze import draw_maze
 
 logger = logging.getLogger(__name__)
@@ -167,7 +167,7 @@ def run_maps(run: Run, resolution: int = 60) -> dict[str, GoalMap]:
         >>> with load_run("runs/umaze_seed0") as run:  # doctest: +SKIP
         ...     maps = run_maps(run)
     """
-    env = run.train_env.base_env._env.unwrapped
+    env = gym_unwrapped(run.train_env)
     maps = {}
     if run.aim_loss is not None:
         maps["aim"] = aim_reward_map(run.aim_loss.reward, env, env.goal, resolution)

@@ -14,6 +14,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
+from torchrl_dicurl.envs import gym_unwrapped
 from torchrl_dicurl.envs.layouts import MAZES, get_maze
 from torchrl_dicurl.viz.curriculum import (
     diffusion_chain,
@@ -68,7 +69,7 @@ def _checkpoint_figures(run_dir: Path, title: str, resolution: int, max_states: 
     """The diffusion-chain and map figures of a run's newest checkpoint."""
     figures = {}
     with load_run(run_dir) as run:
-        env = run.train_env.base_env._env.unwrapped
+        env = gym_unwrapped(run.train_env)
         steps = f"{title}, {run.trainer.collected_frames:,} env steps"
         pool = run.trainer._modules["curriculum"].pool if run.diffusion is not None else None
         if pool is not None and len(pool):
