@@ -187,7 +187,7 @@ def curriculum_goal_box(task: Any) -> tuple[np.ndarray, np.ndarray]:
     generates only x, y there and copies z from the desired goal.
 
     Examples:
-        >>> from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env, make_serial_env
+        >>> from torchrl_dicurl.envs import gym_unwrapped, make_env
         >>> low, high = curriculum_goal_box(gym_unwrapped(make_env("FetchPush")))
         >>> bool(low[2] == high[2]), bool(low[1] < high[1])
         (True, True)
@@ -203,7 +203,7 @@ def max_initial_distance(task: Any, n: int = 1000) -> float:
     object, or a maze's start) and its goal, over ``n`` draws.
 
     Examples:
-        >>> from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env, make_serial_env
+        >>> from torchrl_dicurl.envs import gym_unwrapped, make_env
         >>> d = max_initial_distance(gym_unwrapped(make_env("FetchPush", seed=0)))
         >>> 0.2 < d < 0.7
         True
