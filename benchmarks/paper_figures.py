@@ -37,6 +37,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 U_GRID = "pointumaze_grid_cpu/runs"
 U_TEACHERS = "pointumaze_teachers_cpu/runs"
 N_TEACHERS = "pointnmaze_teachers_cpu/runs"
+N_DICURL = "pointnmaze_q_term_cpu/dicurl/runs"  # on the teachers' harness
 TEACHER_LABELS = {"outpace": "OUTPACE", "gradient": "GRADIENT", "currot": "CURROT", "alp_gmm": "ALP-GMM",
                   "goal_gan": "GoalGAN", "vds": "VDS", "plr": "PLR", "acl": "ACL", "uniform": "uniform"}
 
@@ -70,7 +71,7 @@ FIGURES = [
                 "(HGG is not run on the mazes here; SAC + HER + AIM, no curriculum, for reference)", [
         CurvePanel("PointUMaze", {"DiCuRL": f"{U_GRID}/dicurl", "OUTPACE": f"{U_TEACHERS}/outpace",
                                   "GRADIENT": f"{U_TEACHERS}/gradient", "SAC + HER + AIM": f"{U_GRID}/sac"}),
-        CurvePanel("PointNMaze", {"DiCuRL": "pointnmaze_cpu/runs/dicurl", "OUTPACE": f"{N_TEACHERS}/outpace",
+        CurvePanel("PointNMaze", {"DiCuRL": N_DICURL, "OUTPACE": f"{N_TEACHERS}/outpace",
                                   "GRADIENT": f"{N_TEACHERS}/gradient", "SAC + HER + AIM": "pointnmaze_cpu/runs/sac"}),
         CurvePanel("PointSpiralMaze", {"DiCuRL": "pointspiralmaze_cpu/runs/dicurl"}),
     ]),
@@ -78,7 +79,7 @@ FIGURES = [
                 "goals), beside DiCuRL", [
         CurvePanel("PointUMaze", {"DiCuRL": f"{U_GRID}/dicurl",
                                   **{label: f"{U_TEACHERS}/{name}" for name, label in TEACHER_LABELS.items()}}),
-        CurvePanel("PointNMaze", {"DiCuRL": "pointnmaze_cpu/runs/dicurl",
+        CurvePanel("PointNMaze", {"DiCuRL": N_DICURL,
                                   **{label: f"{N_TEACHERS}/{name}" for name, label in TEACHER_LABELS.items()}}),
     ]),
     PaperFigure("fig3_curricula", "Fig. 3: the goals of DiCuRL, GRADIENT and OUTPACE over training (seed 0; the paper: "
@@ -91,6 +92,8 @@ FIGURES = [
                 "PointSpiralMaze), and the curriculum goals of each", [
         CurvePanel("PointUMaze", {"DiCuRL": f"{U_GRID}/dicurl", "no Q term (xi_q = 0)": f"{U_GRID}/dicurl_no_q",
                                   "no AIM term (xi_r = 0)": f"{U_GRID}/dicurl_no_aim"}),
+        CurvePanel("PointNMaze", {"DiCuRL": N_DICURL, "no Q term (xi_q = 0)": "pointnmaze_q_term_cpu/dicurl_xi_q0/runs",
+                                  "no AIM term (xi_r = 0)": "pointnmaze_q_term_cpu/dicurl_xi_r0/runs"}),
         GoalsPanel("Q term only (xi_r = 0), seed 0", "PointUMaze", f"{U_GRID}/dicurl_no_aim/seed0"),
         GoalsPanel("AIM term only (xi_q = 0), seed 0", "PointUMaze", f"{U_GRID}/dicurl_no_q/seed0"),
     ]),
@@ -99,7 +102,7 @@ FIGURES = [
         CurvePanel("PointUMaze", {"DiCuRL": f"{U_GRID}/dicurl", "SAC + HER + AIM, fixed start": f"{U_GRID}/sac",
                                   "SAC + HER + AIM, random start": f"{U_GRID}/sac_random_start",
                                   "plain SAC (Fig. 5's)": f"{U_GRID}/plain_sac"}),
-        CurvePanel("PointNMaze", {"DiCuRL": "pointnmaze_cpu/runs/dicurl",
+        CurvePanel("PointNMaze", {"DiCuRL": N_DICURL,
                                   "SAC + HER + AIM, fixed start": "pointnmaze_cpu/runs/sac"}),
     ]),
     PaperFigure("fig6_st", "Fig. 6: DiCuRL against its s_T strategy (Supp. B)", [
