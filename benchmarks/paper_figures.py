@@ -98,10 +98,10 @@ FIGURES = [
         GoalsPanel("AIM term only (xi_q = 0), seed 0", "PointUMaze", f"{U_GRID}/dicurl_no_q/seed0"),
     ]),
     PaperFigure("fig5_sac", "Fig. 5: DiCuRL against SAC from the fixed start and from a random start "
-                "(here SAC + HER + AIM reward + residual goals; the paper's plain SAC has no committed run)", [
+                "(SAC + HER + AIM reward + residual goals, and the paper's plain SAC: sparse reward, no HER)", [
         CurvePanel("PointUMaze", {"DiCuRL": f"{U_GRID}/dicurl", "SAC + HER + AIM, fixed start": f"{U_GRID}/sac",
                                   "SAC + HER + AIM, random start": f"{U_GRID}/sac_random_start",
-                                  "plain SAC (Fig. 5's)": f"{U_GRID}/plain_sac"}),
+                                  "plain SAC (Fig. 5's)": "pointumaze_plain_sac_cpu/runs"}),
         CurvePanel("PointNMaze", {"DiCuRL": N_DICURL,
                                   "SAC + HER + AIM, fixed start": "pointnmaze_cpu/runs/sac"}),
     ]),
