@@ -103,7 +103,8 @@ FIGURES = [
                                   "SAC + HER + AIM, random start": f"{U_GRID}/sac_random_start",
                                   "plain SAC (Fig. 5's)": "pointumaze_plain_sac_cpu/runs"}),
         CurvePanel("PointNMaze", {"DiCuRL": N_DICURL,
-                                  "SAC + HER + AIM, fixed start": "pointnmaze_cpu/runs/sac"}),
+                                  "SAC + HER + AIM, fixed start": "pointnmaze_cpu/runs/sac",
+                                  "plain SAC (Fig. 5's)": "pointnmaze_plain_sac_cpu/runs"}),
     ]),
     PaperFigure("fig6_st", "Fig. 6: DiCuRL against its s_T strategy (Supp. B)", [
         CurvePanel("PointUMaze", {"DiCuRL": f"{U_GRID}/dicurl", "s_T strategy": f"{U_GRID}/dicurl_st"}),
