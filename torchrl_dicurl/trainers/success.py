@@ -19,6 +19,8 @@ from typing import Any
 __all__ = ["mean_success_last", "steps_to_success", "success_summary", "sustained_success_step"]
 
 EPS = 1e-9
+SUSTAINED_KEY = "steps_to_sustained_success_0.9"
+"""The :func:`success_summary` key of :func:`sustained_success_step` at 0.9 over 5 evaluations."""
 
 
 def steps_to_success(history: Sequence[dict[str, float]], threshold: float) -> int | None:
@@ -96,7 +98,7 @@ def success_summary(history: Sequence[dict[str, float]], *, run_complete: bool) 
     return {
         "steps_to_success_0.3": steps_to_success(history, 0.3),
         "steps_to_success_1.0": steps_to_success(history, 1.0),
-        "steps_to_sustained_success_0.9": sustained_success_step(history, 0.9, 5, run_complete=run_complete),
+        SUSTAINED_KEY: sustained_success_step(history, 0.9, 5, run_complete=run_complete),
         "final_success_rate": history[-1]["success_rate"] if history else None,
         "mean_success_last_10pct": mean_success_last(history, 0.1),
         "evaluations": len(history),

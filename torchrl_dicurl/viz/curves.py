@@ -7,10 +7,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from torchrl_dicurl.trainers.success import sustained_success_step
+from torchrl_dicurl.trainers.success import SUSTAINED_KEY, success_summary
 from torchrl_dicurl.viz.runs import load_summary
-
-SUSTAINED_KEY = "steps_to_sustained_success_0.9"
 
 
 def load_metrics(run_dir: str | Path) -> dict[str, np.ndarray]:
@@ -85,7 +83,7 @@ def sustained_steps(run_dirs: Sequence[str | Path]) -> list[int | None]:
             continue
         metrics = load_metrics(run_dir)
         history = [{"env_steps": s, "success_rate": r} for s, r in zip(metrics["env_steps"], metrics["success_rate"])]
-        found.append(sustained_success_step(history, 0.9, 5, run_complete=False))
+        found.append(success_summary(history, run_complete=False)[SUSTAINED_KEY])
     return found
 
 
