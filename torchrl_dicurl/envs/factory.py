@@ -150,6 +150,8 @@ def gym_unwrapped(env: TransformedEnv) -> Any:
 def gym_envs(env: EnvBase) -> list[Any]:
     """The gymnasium envs behind a :func:`make_env` or :func:`make_serial_env` env, in order.
 
+    A serial env builds its envs when it starts, so one that has not started yet is started here.
+
     Examples:
         >>> [type(e).__name__ for e in gym_envs(make_env("PointUMaze"))]
         ['PointMazeEnv']
