@@ -358,7 +358,9 @@ def at_budget(summaries: Sequence[dict[str, Any]], key: str) -> tuple[int, float
 
 
 HONEST_KEYS = {"1.0": "steps_to_success_1.0", "0.3": "steps_to_success_0.3", "sustained_0.9": "steps_to_sustained_success_0.9"}
-"""The honest table's step columns and the ``summary.json`` key each reads."""
+"""The honest table's step columns and the ``summary.json`` key each reads. Spelled here, not imported
+from :func:`torchrl_dicurl.trainers.success_summary`, so that the script starts without torch (the
+tests hold the two to the same keys)."""
 
 HONEST_FIELDS = ("env", "method", "runs", "budget", *(f"{c}_{part}" for c in HONEST_KEYS for part in ("reached", "mean", "std")),
                  "final_success_mean", "last_10pct_success_mean")

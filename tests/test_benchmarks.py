@@ -525,6 +525,14 @@ def test_evaluation_cost_times_both_evaluations_of_the_same_episodes(tmp_path):
     assert result["one_by_one_over_batched"] == pytest.approx(seconds["one_by_one"] / seconds["batched"], rel=1e-2)
 
 
+def test_the_tables_read_the_keys_that_summaries_are_written_with():
+    from torchrl_dicurl.trainers import success_summary
+
+    written = success_summary([{"env_steps": 1000, "success_rate": 1.0}], run_complete=True)
+    assert set(se.HONEST_KEYS.values()) <= set(written)
+    assert {k for k in se.PER_SEED_FIELDS if "success" in k} <= set(written)
+
+
 def test_the_two_protocols_differ_only_in_the_runs_that_never_reach():
     """The paper's protocol drops a run that never reaches; the honest one counts it at its budget."""
     def summary(first_hit, sustained):
