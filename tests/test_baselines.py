@@ -786,6 +786,19 @@ def test_meta_nml_is_uncertain_where_nothing_was_visited():
     assert ((p[3:] - 0.5).abs() < 0.1).all()  # unvisited: either label fits, about 0.5
 
 
+def test_meta_nml_is_confident_along_a_long_visited_corridor():
+    """As on the mazes: visits spread along a 16-long corridor, so a task's support points seldom
+    lie near its query. With the query down-weighted as the reference does it (1/32), visited
+    goals still score near 0; at full weight either label fits them (0.27-0.44 measured)."""
+    torch.manual_seed(0)
+    nml = MetaNMLClassifier(2, hidden_dim=256)
+    negatives = torch.rand(512, 2) * torch.tensor([16.0, 1.0])
+    nml.fit(positives=torch.randn(100, 2) * 0.5 + torch.tensor([16.0, 8.0]), negatives=negatives, epochs=3)
+    p = nml.nml_probability(torch.tensor([[2.0, 0.5], [8.0, 0.5], [14.0, 0.5], [16.0, 8.0], [8.0, -6.0]]))
+    assert (p[:3] < 0.1).all() and p[3] > 0.9  # along the corridor: visited; at the goal: goal-like
+    assert abs(p[4] - 0.5) < 0.1  # far from both: uncertain
+
+
 class OutpaceContext:
     """A refresh context: a pool of trajectories, stored achieved goals in the start cell, desired
     goals at (8, 8) and an AIM potential ``-|ag - g|``."""
@@ -810,7 +823,7 @@ def line(end, steps: int = 40) -> torch.Tensor:
 
 def outpace_teacher(**kwargs) -> OUTPACEGoalProposer:
     return OUTPACEGoalProposer(2, goal_low=-10.0, goal_high=10.0, max_distance=8.0, distance_threshold=0.5,
-                               classifier=MetaNMLClassifier(2, hidden_dim=128), **kwargs)
+                               classifier=MetaNMLClassifier(2, hidden_dim=512), **kwargs)
 
 
 def test_outpace_selection_prefers_the_unvisited_ends_of_trajectories():
@@ -819,6 +832,7 @@ def test_outpace_selection_prefers_the_unvisited_ends_of_trajectories():
     ctx = OutpaceContext([line([1.5, 1.5]), line([-1.5, 1.0]), line([6.0, -6.0]), line([-6.0, 6.0])])
     stats = teacher.refresh(ctx)
     assert int(teacher.classifier.fits) == 1 and "curriculum/outpace_meta_nml_loss" in stats
+    assert stats["curriculum/outpace_nml_p_visited"] < 0.3 < 0.7 < stats["curriculum/outpace_nml_p_desired"]
     pool = teacher.pool
     assert len(pool) == 2 and (pool.abs() > 2.5).all()  # out of the start cell, on the two that left it
     assert sorted(torch.sign(pool[:, 0]).tolist()) == [-1.0, 1.0]

@@ -67,7 +67,12 @@ class MetaNMLClassifier(nn.Module):
         lr: meta learning rate (Adam, 1e-3).
         points_per_task: support points of a task (64), half of each label when both exist.
         distance_scale: ``dist_weight_thresh`` (1): the distance at which a support point weighs 0.1.
-        query_weight: the query's weight in its task (1).
+        query_weight: the query's weight in its task (1/32). The reference puts the query in every
+            batch of its 2,048-point sample and divides its weight (``query_point_weight``, 1) by
+            the number of batches, ``ceil(2048 / points_per_task)`` = 32. At full weight the query
+            outweighs its few near neighbours wherever the data are spread thin (the length of a
+            maze), either label fits it, and ``p_NML`` is about 0.5 on visited goals too
+            (``benchmarks/results/pointnmaze_teachers_cpu/README.md``).
         tasks_per_step: tasks averaged per meta step (``accumulation_steps``: 16).
         tasks_per_epoch: tasks of a training epoch (``train sample``: 512).
         chunk: queries evaluated at once by :meth:`nml_probability`.
@@ -75,7 +80,7 @@ class MetaNMLClassifier(nn.Module):
     Examples:
         >>> import torch
         >>> _ = torch.manual_seed(0)
-        >>> nml = MetaNMLClassifier(2, hidden_dim=64)
+        >>> nml = MetaNMLClassifier(2, hidden_dim=256)  # narrower nets step too little to fit far points
         >>> _ = nml.fit(positives=torch.randn(100, 2) + 4.0, negatives=torch.randn(512, 2), epochs=3)
         >>> p = nml.nml_probability(torch.tensor([[0.0, 0.0], [4.0, 4.0], [-8.0, 8.0]]))
         >>> bool(p[0] < 0.3), bool(p[1] > 0.7), bool(0.3 < p[2] < 0.7)  # negative, positive, unvisited
@@ -92,7 +97,7 @@ class MetaNMLClassifier(nn.Module):
         lr: float = 1e-3,
         points_per_task: int = 64,
         distance_scale: float = 1.0,
-        query_weight: float = 1.0,
+        query_weight: float = 1 / 32,
         tasks_per_step: int = 16,
         tasks_per_epoch: int = 512,
         chunk: int = 256,
@@ -100,7 +105,8 @@ class MetaNMLClassifier(nn.Module):
         super().__init__()
         for name, value in (("hidden_dim", hidden_dim), ("layers", layers), ("inner_lr", inner_lr),
                             ("points_per_task", points_per_task), ("distance_scale", distance_scale),
-                            ("tasks_per_step", tasks_per_step), ("tasks_per_epoch", tasks_per_epoch), ("chunk", chunk)):
+                            ("query_weight", query_weight), ("tasks_per_step", tasks_per_step),
+                            ("tasks_per_epoch", tasks_per_epoch), ("chunk", chunk)):
             if value <= 0:
                 raise ValueError(f"{name} must be positive, got {value}")
         self.in_dim, self.inner_lr, self.points_per_task = int(in_dim), float(inner_lr), int(points_per_task)

@@ -229,7 +229,11 @@ class OUTPACEGoalProposer(PoolGoalProposer):
         negatives = ctx.sample_stored(self.n_negatives)[self.achieved_goal_key].reshape(-1, self.goal_dim)
         loss = self.classifier.fit(positives, negatives.float(), epochs=self.first_epochs if first else 1)
         self.last_fit_step.fill_(ctx.env_steps)
-        return {"curriculum/outpace_meta_nml_loss": loss}
+        # How well the fitted classifier separates its own training set, logged at every fit: a
+        # p_NML near 0.5 on both means it cannot tell visited goals from desired ones.
+        return {"curriculum/outpace_meta_nml_loss": loss,
+                "curriculum/outpace_nml_p_visited": float(self.classifier.nml_probability(negatives).mean()),
+                "curriculum/outpace_nml_p_desired": float(self.classifier.nml_probability(positives).mean())}
 
     def _scored_trajectories(self, ctx: RefreshContext) -> list[tuple[Tensor, Tensor]]:
         """``(a_0 (1, d), scored achieved goals (k, d))`` of the last pooled episodes that moved."""
