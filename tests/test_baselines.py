@@ -799,6 +799,12 @@ def test_meta_nml_is_confident_along_a_long_visited_corridor():
     assert abs(p[4] - 0.5) < 0.1  # far from both: uncertain
 
 
+@pytest.mark.parametrize("name", ["hidden_dim", "inner_lr", "points_per_task", "query_weight", "tasks_per_step"])
+def test_meta_nml_refuses_non_positive_settings(name):
+    with pytest.raises(ValueError, match=f"{name} must be positive"):
+        MetaNMLClassifier(2, **{name: 0})
+
+
 class OutpaceContext:
     """A refresh context: a pool of trajectories, stored achieved goals in the start cell, desired
     goals at (8, 8) and an AIM potential ``-|ag - g|``."""
