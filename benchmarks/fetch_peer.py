@@ -350,7 +350,10 @@ def run_peer(peer_name: str, goal_area: str, seed: int, total_steps: int, output
                 "eval_episodes": eval_episodes}
     folder = RunFolder(Path(output_dir))
     state = folder.load_state(settings)
-    if state is None:
+    from torchrl_dicurl.trainers.provenance import PROVENANCE_FILE, recorded_segment
+
+    if state is None:  # a fresh start: no segment of an attempt that left no checkpoint
+        (folder.path / PROVENANCE_FILE).unlink(missing_ok=True)
         state, model = RunState(settings), make_model(peer, goal_area, seed, total_steps, device)
     else:
         logger.info("%s: resuming at %d env steps", folder.path, state.env_steps)
@@ -363,7 +366,8 @@ def run_peer(peer_name: str, goal_area: str, seed: int, total_steps: int, output
             callback = _evaluating_callback(state, folder, make_env(goal_area, seed + EVAL_SEED_OFFSET),
                                             started=time.perf_counter(), total_steps=total_steps, eval_every=eval_every,
                                             eval_episodes=eval_episodes, checkpoint_every=checkpoint_every, stop=stop)
-            model.learn(total_steps - state.env_steps, callback=callback, reset_num_timesteps=False)
+            with recorded_segment(folder.path, lambda: state.env_steps):
+                model.learn(total_steps - state.env_steps, callback=callback, reset_num_timesteps=False)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -371,16 +375,18 @@ def run_peer(peer_name: str, goal_area: str, seed: int, total_steps: int, output
     if stop["now"]:
         logger.info("%s: stopped at %d env steps, checkpoint saved", folder.path, state.env_steps)
         return None
-    summary = make_summary(peer, settings, total_steps, state)
+    summary = make_summary(peer, settings, total_steps, state, folder.path)
     folder.summary.write_text(json.dumps(summary, indent=2))
     return summary
 
 
-def make_summary(peer: Peer, settings: dict[str, Any], total_steps: int, state: RunState) -> dict[str, Any]:
+def make_summary(peer: Peer, settings: dict[str, Any], total_steps: int, state: RunState,
+                 folder: Path) -> dict[str, Any]:
     """``summary.json``: our runs' fields, and the peer's settings under ``config``."""
     seed = settings["seed"]
     from importlib.metadata import version
 
+    from torchrl_dicurl.trainers.provenance import read_segments
     from torchrl_dicurl.trainers.success import success_summary
 
     library = {"stable-baselines3": version("stable-baselines3")}
@@ -389,7 +395,7 @@ def make_summary(peer: Peer, settings: dict[str, Any], total_steps: int, state: 
     return {
         "env": "FetchPush", "method": peer.method, "seed": seed, "env_steps": state.env_steps,
         "budget_steps": total_steps, "wall_clock_s": state.wall_clock_s,
-        **success_summary(state.history, run_complete=True),
+        **success_summary(state.history, run_complete=True), "segments": read_segments(folder),
         "config": {"env": {"name": "FetchPush", "goal_area": settings["goal_area"], "eval_success": "final"},
                    "eval_every_steps": settings["eval_every"], "eval_episodes": settings["eval_episodes"],
                    "agent": {"algorithm": peer.algorithm, "source": peer.source, **_jsonable(budget_kwargs(peer, total_steps)),

@@ -65,6 +65,7 @@ def test_a_stopped_peer_run_resumes_to_one_whole_run(tmp_path):
     assert [int(r["env_steps"]) for r in _rows(out / "metrics.csv")] == [200, 400, 600]
     assert summary["evaluations"] == 3 and summary["method"] == "sb3_ddpg_her"
     assert summary["config"]["agent"]["buffer_size"] == 600  # capped at the budget
+    assert [(s["from_env_steps"], s["to_env_steps"]) for s in summary["segments"]] == [(0, stopped_at), (stopped_at, 600)]
 
     # the table generator reads it as a standard-area FetchPush run, beside ours
     written = se.write_report([tmp_path], tmp_path / "tables", plot=False)

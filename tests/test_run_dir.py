@@ -62,8 +62,44 @@ def test_a_run_without_a_checkpoint_starts_clean(tiny_config):
     build_run(cfg)  # claims the dir; as if killed before its first checkpoint, leaving rows behind
     (out / "metrics.csv").write_text("env_steps,success_rate,mean_final_distance,wall_clock_s\n100,0,1,1\n")
     (out / "summary.json").write_text("{}")
-    train(cfg)
+    (out / "provenance.json").write_text(json.dumps({"segments": [{"from_env_steps": 0, "to_env_steps": None}]}))
+    summary = train(cfg)
     assert _steps(cfg.output_dir) == [100, 200]  # no row of the attempt before it
+    assert [(s["from_env_steps"], s["to_env_steps"]) for s in summary["segments"]] == [(0, 200)]  # nor its segment
+
+
+def test_each_segment_of_a_resumed_run_records_its_steps_commit_and_machine(tiny_config):
+    import os
+    import subprocess
+
+    train(tiny_config("total_steps=100"))
+    summary = train(tiny_config("total_steps=200"))
+    segments = summary["segments"]
+    assert [(s["from_env_steps"], s["to_env_steps"]) for s in segments] == [(0, 100), (100, 200)]
+    repo = Path(__file__).resolve().parents[1]
+    head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    for segment in segments:
+        assert segment["commit"] == (head or None) and segment["wall_clock_s"] > 0
+        assert segment["versions"]["torch"] == torch.__version__
+        assert segment["machine"]["logical_cpus"] == os.cpu_count()
+        assert segment["machine"]["torch_threads"] == torch.get_num_threads()
+    assert segments[0]["started_utc"] <= segments[1]["started_utc"]
+    assert str(repo) not in json.dumps(segments) and str(tiny_config().output_dir) not in json.dumps(segments)
+
+
+def test_the_commit_is_only_the_checkout_that_holds_the_library(tmp_path):
+    import subprocess
+
+    from torchrl_dicurl.trainers.provenance import code_commit
+
+    nowhere = {"commit": None, "uncommitted_changes": None}
+    assert code_commit(tmp_path / "torchrl_dicurl") == nowhere  # not in a git checkout
+    package = tmp_path / "project" / ".venv" / "torchrl_dicurl"  # installed inside another repository
+    package.mkdir(parents=True)
+    git = ["git", "-C", str(tmp_path / "project"), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(["git", "init", "-q", str(tmp_path / "project")], check=True)
+    subprocess.run([*git, "commit", "-q", "--allow-empty", "-m", "theirs"], check=True)
+    assert code_commit(package) == nowhere
 
 
 def test_a_damaged_newest_checkpoint_is_named_and_the_older_one_is_used(tiny_config, caplog):

@@ -244,6 +244,8 @@ def test_killed_training_script_resumes_from_the_interrupt(tmp_path, tiny_config
     (checkpoint,) = (out / "checkpoints").iterdir()  # written by the interrupt, not on schedule
     interrupted_at = int(checkpoint.name.split("-")[-1])
     assert interrupted_at >= 200
+    (segment,) = json.loads((out / "provenance.json").read_text())["segments"]  # the interrupted one, ended
+    assert (segment["from_env_steps"], segment["to_env_steps"]) == (0, interrupted_at)
 
     cfg = tiny_config(f"output_dir={out}", f"total_steps={interrupted_at + 200}")
     resumed = build_run(cfg)

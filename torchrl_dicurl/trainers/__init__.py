@@ -6,6 +6,7 @@
 * :mod:`~torchrl_dicurl.trainers.assemble` -- :func:`build_run`, one assembler for mazes and Fetch;
 * :mod:`~torchrl_dicurl.trainers.hooks` -- the ``TrainerHookBase`` hooks;
 * :mod:`~torchrl_dicurl.trainers.runner` -- :func:`train`: resume, train, summarise.
+* :mod:`~torchrl_dicurl.trainers.provenance` -- what each stretch of a run ran on (commit, machine, load).
 """
 from __future__ import annotations
 

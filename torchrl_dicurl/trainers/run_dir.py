@@ -24,7 +24,7 @@ from torchrl.checkpoint import Checkpoint, CheckpointRotation
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["RunDirError", "VerifiedCheckpointRotation", "claim_output_dir", "config_differences"]
+__all__ = ["RunDirError", "VerifiedCheckpointRotation", "claim_output_dir", "config_differences", "write_atomically"]
 
 IDENTITY_FILE = "run.json"
 CHECKSUM_FILE = "sha256.json"
@@ -120,7 +120,7 @@ def claim_output_dir(output_dir: str | Path, config: dict[str, Any], *, resume: 
             )
     elif _run_files(output_dir):
         logger.warning("%s holds files but no %s: treating them as this run's", output_dir, IDENTITY_FILE)
-    _write_atomically(identity, json.dumps({"config": config}, indent=2))
+    write_atomically(identity, json.dumps({"config": config}, indent=2))
     return output_dir
 
 
@@ -136,7 +136,8 @@ def _free_name(output_dir: Path) -> Path:
     return aside
 
 
-def _write_atomically(path: Path, text: str) -> None:
+def write_atomically(path: Path, text: str) -> None:
+    """Writes ``text`` to ``path`` so that a crash leaves the old file or the new one, whole."""
     staging = path.with_name(f".{path.name}.tmp")
     with staging.open("w") as f:
         f.write(text)
@@ -227,7 +228,7 @@ def _sync_and_sign(path: Path) -> None:
         with file.open("rb") as f:
             os.fsync(f.fileno())
         digests[file.relative_to(path).as_posix()] = _digest(file)
-    _write_atomically(path / CHECKSUM_FILE, json.dumps(digests, indent=1))
+    write_atomically(path / CHECKSUM_FILE, json.dumps(digests, indent=1))
     directory = os.open(path, os.O_RDONLY)
     try:
         os.fsync(directory)

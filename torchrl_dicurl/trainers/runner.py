@@ -21,6 +21,7 @@ from torchrl.trainers import Trainer
 
 from torchrl_dicurl.trainers.assemble import Run, build_run
 from torchrl_dicurl.trainers.config import TrainConfig, portable_config
+from torchrl_dicurl.trainers.provenance import PROVENANCE_FILE, read_segments, recorded_segment
 from torchrl_dicurl.trainers.run_dir import RunDirError, VerifiedCheckpointRotation
 from torchrl_dicurl.trainers.run_logger import EPISODES_TABLE, GOALS_TABLE, METRICS_TABLE
 from torchrl_dicurl.trainers.success import success_summary
@@ -37,7 +38,8 @@ __all__ = ["config_from_hydra", "load_checkpoint", "main_from_cli", "resume_if_p
 
 def summarize(run: Run) -> dict[str, Any]:
     """The run's ``summary.json`` content: first hits of 0.3 and 1.0, sustained success, final
-    and late success (:func:`~torchrl_dicurl.trainers.success.success_summary`), time."""
+    and late success (:func:`~torchrl_dicurl.trainers.success.success_summary`), time, and
+    what each segment of the run ran on (:mod:`~torchrl_dicurl.trainers.provenance`)."""
     history = run.evaluation.history
     return {
         "env": run.cfg.env.name,
@@ -47,6 +49,7 @@ def summarize(run: Run) -> dict[str, Any]:
         "budget_steps": run.cfg.total_steps,
         **success_summary(history, run_complete=run.trainer.collected_frames >= run.cfg.total_steps),
         "wall_clock_s": run.evaluation.wall_clock(),
+        "segments": read_segments(run.cfg.output_dir),
         "config": portable_config(run.cfg),
     }
 
@@ -98,7 +101,8 @@ def resume_if_possible(run: Run) -> bool:
     the checkpoint cut goes on where it was (:class:`~torchrl_dicurl.trainers.hooks.EpisodeInProgress`;
     envs that cannot save their state end it there instead). Starting
     clean (no checkpoint yet, e.g. after a kill before the first one) empties the run's
-    tables and removes a stale ``summary.json``, so no row of an earlier attempt remains.
+    tables and removes a stale ``summary.json`` and ``provenance.json``, so nothing of an earlier
+    attempt remains.
 
     Raises:
         RunDirError: checkpoints exist but none of them is whole.
@@ -140,7 +144,8 @@ def load_checkpoint(run: Run, path: Path) -> None:
 def _start_clean(run: Run) -> None:
     for table in (METRICS_TABLE, GOALS_TABLE, EPISODES_TABLE):
         run.trainer.logger.truncate(table, lambda row: False)
-    Path(run.cfg.output_dir, "summary.json").unlink(missing_ok=True)
+    for stale in ("summary.json", PROVENANCE_FILE):
+        Path(run.cfg.output_dir, stale).unlink(missing_ok=True)
 
 
 def train(cfg: TrainConfig) -> dict[str, Any]:
@@ -174,7 +179,8 @@ def train_run(run: Run) -> dict[str, Any]:
     resume_if_possible(run)
     # a finished run resumed again would otherwise collect one more batch
     if run.trainer.collected_frames < cfg.total_steps and not run.evaluation.reached_stop():
-        with stop_on_signals(run.trainer) as received:
+        with recorded_segment(cfg.output_dir, lambda: run.trainer.collected_frames), \
+                stop_on_signals(run.trainer) as received:
             run.trainer.train()
         if received:
             raise KeyboardInterrupt(f"{received[0]} at {run.trainer.collected_frames} env steps; checkpoint saved")
