@@ -46,17 +46,20 @@ def code_commit(package_dir: Path = Path(__file__).resolve().parents[1]) -> dict
         >>> sorted(code_commit())
         ['commit', 'uncommitted_changes']
     """
+    package_dir = package_dir.resolve()
+    unknown = {"commit": None, "uncommitted_changes": None}
+
     def git(*args: str) -> str:
         return subprocess.run(["git", "-C", str(package_dir), *args], capture_output=True, text=True,
                               timeout=30, check=True).stdout.strip()
 
     try:
         if Path(git("rev-parse", "--show-toplevel")).resolve() / package_dir.name != package_dir:
-            raise LookupError("another repository")
+            return unknown
         return {"commit": git("rev-parse", "HEAD"),
                 "uncommitted_changes": bool(git("status", "--porcelain", "--untracked-files=no"))}
-    except (OSError, subprocess.SubprocessError, LookupError):
-        return {"commit": None, "uncommitted_changes": None}
+    except (OSError, subprocess.SubprocessError):  # no git, or not a checkout
+        return unknown
 
 
 def machine() -> dict[str, Any]:
