@@ -661,7 +661,8 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
     date = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     parts = ["# Sample efficiency: env steps to test success (paper Tables 2 and 4)\n",
              f"- Command: `{command}`" if command else "", f"- Date: {date}",
-             f"- Runs: {len(run_dirs)} finished runs in {len(groups)} (env, method) groups"]
+             f"- Runs: {len(run_dirs)} finished runs in {len(groups)} (env, method) groups",
+             ran_on_line(summaries)]
     for line in setting_differences(groups):
         logger.warning("pooled runs with different settings: %s", line)
         parts.append(f"- Warning, pooled runs with different settings: {line}")
@@ -685,6 +686,34 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
     report = out / "sample_efficiency.md"
     report.write_text("\n".join(p for p in parts if p))
     return [report, *written]
+
+
+def ran_on_line(summaries: Sequence[dict[str, Any]]) -> str:
+    """What the runs' segments ran on (``summary.json``'s ``segments``): CPUs and commits.
+
+    Examples:
+        >>> segment = {"commit": "1c9c85f0a1", "uncommitted_changes": False,
+        ...            "machine": {"cpu": "AMD EPYC", "logical_cpus": 2, "torch_threads": 1}}
+        >>> ran_on_line([{"segments": [segment, segment]}, {}])
+        '- Ran on: AMD EPYC, 2 CPUs, 1 torch thread (2 segments); commits 1c9c85f; 1 run from before segments were recorded'
+    """
+    machines: dict[str, int] = defaultdict(int)
+    commits, unrecorded = set(), 0
+    for summary in summaries:
+        segments = summary.get("segments") or []
+        unrecorded += not segments
+        for segment in segments:
+            m = segment["machine"]
+            threads = f"{m['torch_threads']} torch thread" + "s" * (m["torch_threads"] != 1)
+            machines[f"{m['cpu'] or 'unknown CPU'}, {m['logical_cpus']} CPUs, {threads}"] += 1
+            commit = (segment["commit"] or "unknown")[:7]
+            commits.add(commit + (" with uncommitted changes" if segment["uncommitted_changes"] else ""))
+    parts = [f"{name} ({n} segment{'s' * (n != 1)})" for name, n in sorted(machines.items())]
+    if commits:
+        parts.append(f"commits {', '.join(sorted(commits))}")
+    if unrecorded:
+        parts.append(f"{unrecorded} run{'s' * (unrecorded != 1)} from before segments were recorded")
+    return "- Ran on: " + "; ".join(parts) if parts else ""
 
 
 def _plot(run_dirs: Sequence[Path], path: Path) -> Path:

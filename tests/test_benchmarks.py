@@ -371,6 +371,22 @@ def test_flat_and_nested_configs_are_compared_setting_by_setting(tmp_path):
         "PointUMaze / dicurl: curriculum.iterations differs (300, 50)"]
 
 
+def test_report_says_what_the_runs_ran_on(tmp_path):
+    root = tmp_path / "grid"
+    for seed, cpu in ((0, "AMD EPYC"), (1, "Intel Xeon")):
+        run = write_fake_run(root / f"seed{seed}", "PointUMaze", "dicurl", seed, 10_000, None)
+        summary = json.loads((run / "summary.json").read_text())
+        summary["segments"] = [{"commit": f"{seed}" * 40, "uncommitted_changes": bool(seed),
+                                "machine": {"cpu": cpu, "logical_cpus": 2, "torch_threads": 1}}]
+        (run / "summary.json").write_text(json.dumps(summary))
+    write_fake_run(root / "seed2", "PointUMaze", "dicurl", 2, 10_000, None)  # from before segments
+    report, *_ = se.write_report([root], tmp_path / "out", plot=False)
+    (line,) = [line for line in report.read_text().splitlines() if line.startswith("- Ran on")]
+    assert line == ("- Ran on: AMD EPYC, 2 CPUs, 1 torch thread (1 segment); Intel Xeon, 2 CPUs, 1 torch thread "
+                    "(1 segment); commits 0000000, 1111111 with uncommitted changes; "
+                    "1 run from before segments were recorded")
+
+
 @pytest.mark.parametrize("flat", [False, True], ids=["nested", "flat"])
 def test_ablations_are_rows_of_their_own(tmp_path, flat):
     root = tmp_path / "grid"
