@@ -345,13 +345,13 @@ def run_peer(peer_name: str, goal_area: str, seed: int, total_steps: int, output
     if min(total_steps, eval_every, eval_episodes, checkpoint_every) <= 0:
         raise ValueError("total_steps, eval_every, eval_episodes and checkpoint_every must be positive, got "
                          f"{total_steps}, {eval_every}, {eval_episodes}, {checkpoint_every}")
+    from torchrl_dicurl.trainers.provenance import PROVENANCE_FILE, recorded_segment
+
     peer = PEERS[peer_name]
     settings = {"peer": peer_name, "goal_area": goal_area, "seed": seed, "eval_every": eval_every,
                 "eval_episodes": eval_episodes}
     folder = RunFolder(Path(output_dir))
     state = folder.load_state(settings)
-    from torchrl_dicurl.trainers.provenance import PROVENANCE_FILE, recorded_segment
-
     if state is None:  # a fresh start: no segment of an attempt that left no checkpoint
         (folder.path / PROVENANCE_FILE).unlink(missing_ok=True)
         state, model = RunState(settings), make_model(peer, goal_area, seed, total_steps, device)
