@@ -123,7 +123,7 @@ def _write_segments(output_dir: Path, segments: list[dict[str, Any]]) -> None:
 
 
 @contextmanager
-def recorded_segment(output_dir: str | Path, env_steps: Callable[[], int]) -> Iterator[dict[str, Any]]:
+def recorded_segment(output_dir: str | Path, env_steps: Callable[[], int]) -> Iterator[None]:
     """Records one stretch of training in ``output_dir/provenance.json``.
 
     On entry it appends the segment's start (env steps, UTC time, commit, versions, machine,
@@ -133,9 +133,6 @@ def recorded_segment(output_dir: str | Path, env_steps: Callable[[], int]) -> It
     Args:
         output_dir: the run's folder (made if missing).
         env_steps: returns the run's env steps so far (read at entry and at exit).
-
-    Yields:
-        The segment's entry as recorded at entry.
 
     Examples:
         >>> import tempfile
@@ -162,7 +159,7 @@ def recorded_segment(output_dir: str | Path, env_steps: Callable[[], int]) -> It
     _write_segments(output_dir, [*segments, segment])
     started = time.perf_counter()
     try:
-        yield dict(segment)
+        yield
     finally:
         segment.update(to_env_steps=env_steps(), wall_clock_s=round(time.perf_counter() - started, 1),
                        load_average_end=_load_average())
