@@ -348,6 +348,27 @@ def test_dicurl_trains_ddpg_on_the_sparse_reward_and_resumes_normalisation(fetch
     assert run.curriculum.proposer.diffusion is run.diffusion
 
 
+@pytest.mark.parametrize("choice, key, other", [("pursued", "desired_goal", "task_goal"),
+                                                ("task", "task_goal", "desired_goal")])
+def test_aim_train_goal_is_the_goal_eq4_fits_the_potential_towards(fetch_config, choice, key, other):
+    """``task``: the authors' Fetch code fits the AIM towards the task's goal (lifted half the
+    time on PickAndPlace), not towards the pursued one (a curriculum or relabelled goal)."""
+    run = build_run(fetch_config("method=dicurl", f"curriculum.aim_train_goal={choice}", "total_steps=100"))
+    run.trainer.train()
+    batch = run.replay_buffer.sample(64)
+    assert not torch.equal(batch["desired_goal"], batch["task_goal"])
+
+    def loss(td):
+        torch.manual_seed(0)  # the same goal jitter each time
+        return run.aim_loss(td)["loss_aim"]
+
+    base = loss(batch)
+    for name, read in ((key, True), (other, False)):
+        moved = batch.clone()
+        moved[name] = moved[name] + 0.1
+        assert bool(loss(moved) != base) is read, name
+
+
 @pytest.mark.parametrize("selection_cost, start_weight", [("distance", 3.0), ("spread", 0.0)])
 def test_dicurl_selection_cost_on_fetch(fetch_config, selection_cost, start_weight):
     """The authors' Fetch code: HGG's distance + 3 x start distance on generated goals."""

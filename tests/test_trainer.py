@@ -318,7 +318,7 @@ def test_curriculum_aim_goal_chooses_the_goal_of_the_aim_term(tiny_config, choic
     assert run.proposer.training_step.loss.tensor_keys.task_goal == key
 
 
-@pytest.mark.parametrize("name", ["curriculum.aim_goal", "curriculum.selection_pick"])
+@pytest.mark.parametrize("name", ["curriculum.aim_goal", "curriculum.aim_train_goal", "curriculum.selection_pick"])
 def test_unknown_curriculum_choice_raises(tiny_config, name):
     with pytest.raises(ValueError, match=name):
         tiny_config(f"{name}=final")

@@ -436,9 +436,11 @@ def make_aim_loss(cfg: TrainConfig, task: Task) -> AIMLoss:
     """The AIM potential and its Wasserstein loss (Eq. 4)."""
     c = cfg.curriculum
     goal_scale = _input_scales(task)["goal_scale"] if cfg.agent.scale_inputs else None
-    return AIMLoss(AIMPotential(task.goal_dim, goal_scale=goal_scale), lambda_=c.aim_lambda,
+    loss = AIMLoss(AIMPotential(task.goal_dim, goal_scale=goal_scale), lambda_=c.aim_lambda,
                    goal_noise_std=c.aim_goal_noise, smoothness_margin=c.aim_smoothness_margin,
                    reward_normalization=c.aim_reward_normalization, fit=c.aim_fit).to(cfg.device)
+    loss.set_keys(goal=CURRICULUM_AIM_GOALS[c.aim_train_goal])
+    return loss
 
 
 def make_replay_buffer(cfg: TrainConfig, task: Task, aim_loss: AIMLoss | None) -> ReplayBuffer:

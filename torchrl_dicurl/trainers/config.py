@@ -54,7 +54,8 @@ PLAIN_SAC_SETTINGS = {"agent.reward": "sparse", "agent.her_ratio": 0.0, "curricu
 """What ``method=plain_sac`` stands for; a run with other values is refused rather than mislabelled."""
 
 CURRICULUM_AIM_GOALS = {"pursued": "desired_goal", "task": "task_goal"}
-"""``curriculum.aim_goal`` -> the replay key ``DiffusionGoalLoss`` reads the AIM term's goal from."""
+"""A goal choice for the AIM -> its replay key: ``curriculum.aim_goal`` (the goal Eq. 11's AIM term
+scores against) and ``curriculum.aim_train_goal`` (the goal Eq. 4 fits the potential towards)."""
 
 RESIDUAL_GOAL_CHOICES = ("uniform", "nml")
 """``curriculum.residual_goal_choice``: one uniform residual goal, or OUTPACE's choice among 10 by ``p_NML``."""
@@ -169,6 +170,9 @@ class CurriculumConfig:
             or ``"nearest"``.
         start_weight: weight of the tasks' initial-state term in DiCuRL's selection (Fetch: 3).
         aim_goal: the goal of the AIM term in Eq. 11, ``"pursued"`` (authors) or ``"task"``.
+        aim_train_goal: the goal Eq. 4 fits the AIM potential towards, ``"pursued"`` (the
+            stored goal: a curriculum or relabelled goal; the authors' maze code) or ``"task"``
+            (the env's own goal, as the authors' Fetch code fits it).
         q_action: the action Eq. 11's Q term reads, ``"deterministic"`` (the actor's mean
             action, ours) or ``"sampled"`` (a policy sample, the authors' code).
         q_critic: the critics' reduction in Eq. 11's Q term, ``"min"`` (ours), ``"mean"`` or
@@ -213,6 +217,7 @@ class CurriculumConfig:
     selection_pick: str = "last"
     start_weight: float = 0.0
     aim_goal: str = "pursued"
+    aim_train_goal: str = "pursued"
     q_action: str = "deterministic"
     q_critic: str = "min"
     aim_term_scale: str = "2sigma"
@@ -360,6 +365,7 @@ def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
         "curriculum.selection_pick": (cfg.curriculum.selection_pick, PICKS),
         "curriculum.pool_order": (cfg.curriculum.pool_order, POOL_ORDERS),
         "curriculum.aim_goal": (cfg.curriculum.aim_goal, tuple(CURRICULUM_AIM_GOALS)),
+        "curriculum.aim_train_goal": (cfg.curriculum.aim_train_goal, tuple(CURRICULUM_AIM_GOALS)),
         "curriculum.q_action": (cfg.curriculum.q_action, ("deterministic", "sampled")),
         "curriculum.q_critic": (cfg.curriculum.q_critic, tuple(Q_REDUCTIONS)),
         "curriculum.reverse_variance": (cfg.curriculum.reverse_variance, REVERSE_VARIANCES),

@@ -18,4 +18,5 @@ aim_buffer_capacity: 0
 aim_goal_noise: 0.01
 aim_smoothness_margin: 0.05
 aim_goal: task  # the AIM term of Eq. 11 on the task goal (the loss's default key)
+aim_train_goal: pursued  # Eq. 4 fits the AIM towards the pursued goal; the authors' code: task
 residual_goals: false
