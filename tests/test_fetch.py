@@ -22,7 +22,7 @@ from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env
 from torchrl_dicurl.envs.fetch import GOAL_CENTRE, GOAL_HALF_WIDTH, LIFT_HEIGHT, OBJECT_X_RANGE, OBJECT_Y_OFFSET
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
-from torchrl_dicurl.data import make_her_replay_buffer
+from torchrl_dicurl.data import make_her_replay_buffer, trajectory_energy
 from torchrl_dicurl.trainers import build_run, compose_config, train
 from torchrl_dicurl.trainers.builders import make_ddpg_exploration, make_ddpg_loss, make_ddpg_networks, make_trainer
 from torchrl_dicurl.trainers.runner import resume_if_possible
@@ -367,6 +367,23 @@ def test_aim_train_goal_is_the_goal_eq4_fits_the_potential_towards(fetch_config,
         moved = batch.clone()
         moved[name] = moved[name] + 0.1
         assert bool(loss(moved) != base) is read, name
+
+
+def test_energy_replay_priorities_are_the_episodes_energies_and_survive_a_resume(fetch_config, tiny_config,
+                                                                                 tmp_path):
+    """``agent.replay_priority=energy``: HGG's and the authors' replay, its sum tree in the checkpoint."""
+    train(fetch_config("method=dicurl", "agent.replay_priority=energy", "total_steps=200"))
+    run = build_run(fetch_config("method=dicurl", "agent.replay_priority=energy", "total_steps=300"))
+    assert resume_if_possible(run) and len(run.replay_buffer) == 200
+
+    stored = run.replay_buffer.storage[:200].reshape(4, 50)  # four whole 50-step episodes
+    positions = torch.cat([stored["achieved_goal"][:, :1], stored["next", "achieved_goal"]], dim=1)
+    tree = run.replay_buffer.sampler._sum_tree
+    priorities = torch.tensor([tree[i] for i in range(200)]).reshape(4, 50)
+    torch.testing.assert_close(priorities, (trajectory_energy(positions) / 50).unsqueeze(-1).expand(4, 50),
+                               atol=1e-7, rtol=1e-5)
+    with pytest.raises(ValueError, match="replay_priority=energy weighs an object"):
+        build_run(tiny_config("agent.replay_priority=energy", f"output_dir={tmp_path / 'maze'}"))  # 2-D goals
 
 
 @pytest.mark.parametrize("selection_cost, start_weight", [("distance", 3.0), ("spread", 0.0)])

@@ -1,11 +1,14 @@
-"""The goal-conditioned HER buffer (torchrl_dicurl.data): AIM reward, success termination, strategies."""
+"""The goal-conditioned HER buffer (torchrl_dicurl.data): AIM reward, success termination, strategies,
+energy priority."""
 from __future__ import annotations
 
+import pytest
 import torch
 from tensordict import TensorDict
+from torchrl.data import LazyTensorStorage
 
 from torchrl_dicurl import AIMLoss, AIMRewardTransform
-from torchrl_dicurl.data import make_her_replay_buffer
+from torchrl_dicurl.data import GoalReplayBuffer, make_her_replay_buffer, trajectory_energy
 from torchrl_dicurl.modules import AIMPotential
 
 
@@ -85,3 +88,64 @@ def test_her_buffer_keeps_sampling_once_its_storage_is_full():
         }, [100]))
         assert rb.sample(32).shape == (32,)
     assert len(rb) == 150
+
+
+# ---------------------------------------------------------------------------- energy priority
+def _lifting_episode(lift: float, steps: int = 50) -> TensorDict:
+    """One episode whose object rises steadily by ``lift`` metres (0: it never moves)."""
+    positions = torch.zeros(steps + 1, 3)
+    positions[1:, 2] = torch.linspace(lift / steps, lift, steps)
+    done = torch.zeros(steps, 1, dtype=torch.bool)
+    done[-1] = True
+    return TensorDict({
+        "observation": torch.zeros(steps, 4), "achieved_goal": positions[:-1], "desired_goal": torch.ones(steps, 3),
+        "next": {"achieved_goal": positions[1:], "reward": torch.zeros(steps, 1), "done": done,
+                 "terminated": torch.zeros(steps, 1, dtype=torch.bool), "truncated": done},
+    }, [steps])
+
+
+def test_trajectory_energy_is_the_clipped_gain_of_potential_and_kinetic_energy():
+    still = torch.zeros(51, 3)
+    pushed = torch.zeros(51, 3)
+    pushed[1:, 0] = torch.arange(1, 51) * 0.004  # 0.1 m/s along the table
+    lifted = _lifting_episode(0.2)["next", "achieved_goal"]
+    lifted = torch.cat([torch.zeros(1, 3), lifted])
+    energy = trajectory_energy(torch.stack([still, pushed, lifted]))
+    # pushing: only the first step gains, 0.5 * 0.1^2; lifting: m g h over the rise (each step's
+    # gain under the clip) plus the first step's kinetic energy, 0.5 * (0.004 / 0.04)^2
+    torch.testing.assert_close(energy, torch.tensor([0.0, 0.005, 9.81 * 0.2 + 0.005]))
+    assert trajectory_energy(lifted, clip=0.01) == pytest.approx(0.5)  # 50 steps, each gain clipped
+    with pytest.raises(ValueError, match="object positions"):
+        trajectory_energy(torch.zeros(10, 2))
+
+
+def test_energy_priority_replays_episodes_in_proportion_to_their_energy():
+    rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=1000, her_ratio=0.0, priority="energy")
+    lifts = [0.0, 0.0, 0.2, 0.0, 0.1, 0.0]
+    for lift in lifts:
+        rb.extend(_lifting_episode(lift))
+    unfinished = _lifting_episode(0.3)[:25]
+    unfinished["next", "done"].zero_()
+    rb.extend(unfinished)
+
+    drawn = torch.bincount(rb.sample(6000)["index"] // 50, minlength=len(lifts) + 1)
+    assert drawn[[0, 1, 3, 5, 6]].sum() == 0  # untouched objects, and the episode still running
+    assert drawn[2] / drawn[4] == pytest.approx(1.96 / 0.985, rel=0.1)  # the energies' ratio
+
+    rest = _lifting_episode(0.3)[25:]
+    rest["achieved_goal"][0] = unfinished["next", "achieved_goal"][-1]
+    rb.extend(rest)  # the episode ends: all 50 of its steps now draw by its energy
+    drawn = torch.bincount(rb.sample(6000)["index"] // 50, minlength=len(lifts) + 1)
+    assert drawn[6] > drawn[2] > drawn[4] > 0
+
+
+def test_uniform_priority_draws_every_episode_and_bad_priorities_are_refused():
+    rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=1000, her_ratio=0.0)
+    for lift in (0.0, 0.2):
+        rb.extend(_lifting_episode(lift))
+    assert (torch.bincount(rb.sample(2000)["index"] // 50) > 800).all()
+    with pytest.raises(ValueError, match="priority must be one of"):
+        make_her_replay_buffer(lambda td: td["next", "reward"], priority="td_error")
+    with pytest.raises(ValueError, match="needs a PrioritizedSampler"):
+        GoalReplayBuffer(lambda td: td["next", "reward"], storage=LazyTensorStorage(10),
+                         episode_priority=trajectory_energy)

@@ -15,12 +15,16 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
-from torchrl.data import HERReplayBuffer, LazyTensorStorage, ReplayBuffer
+from torchrl.data import HERReplayBuffer, LazyTensorStorage, PrioritizedSampler, ReplayBuffer
 
+from torchrl_dicurl.data.energy import trajectory_energy
 from torchrl_dicurl.transforms.aim_reward import AIMRewardTransform
 from torchrl_dicurl.transforms.curriculum import goal_reached
 
 __all__ = ["GoalReplayBuffer", "make_her_replay_buffer", "sample_stored", "stored_reward"]
+
+REPLAY_PRIORITIES = ("uniform", "energy")
+"""``make_her_replay_buffer(priority=)``: uniform transitions, or episodes by their energy."""
 
 
 class GoalReplayBuffer(HERReplayBuffer):
@@ -40,6 +44,12 @@ class GoalReplayBuffer(HERReplayBuffer):
     * ``("next", goal)`` is set to the transition's root goal: the two differ where a
       :class:`~torchrl_dicurl.transforms.ResidualGoalTransform` handed out the next goal,
       and the critic's target must value the next state for the goal pursued.
+    * ``episode_priority``: episodes are replayed in proportion to a score of their
+      achieved goals (e.g. :func:`~torchrl_dicurl.data.trajectory_energy`, HGG's energy
+      prioritisation on Fetch), steps uniformly within one. Each transition's priority in the
+      buffer's :class:`~torchrl.data.PrioritizedSampler` is its episode's score over the
+      episode's length, set when the episode ends; until then it is 0 and the transition
+      is (nearly) never drawn, as in HGG, which stores whole episodes. Stored by one env.
 
     It also works once its storage is full: TorchRL 0.14.1 keys its episode-end cache on
     ``(len, last write cursor, is_full)`` and the tensor cursor makes that key's ``!=``
@@ -52,6 +62,9 @@ class GoalReplayBuffer(HERReplayBuffer):
         success_distance: re-derive termination at this success radius (see above).
         aim_reward: an :class:`~torchrl_dicurl.transforms.AIMRewardTransform` writing the
             AIM reward of every sampled transition.
+        episode_priority: ``(T + 1, goal_dim) achieved goals -> score >= 0`` of a finished
+            episode (see above); needs a :class:`~torchrl.data.PrioritizedSampler` with
+            ``alpha=1`` (what :func:`make_her_replay_buffer` builds for ``priority="energy"``).
         **kwargs: :class:`~torchrl.data.HERReplayBuffer`'s (``her_ratio``, ``strategy``,
             ``storage``, keys, ...).
 
@@ -79,13 +92,48 @@ class GoalReplayBuffer(HERReplayBuffer):
         *args: Any,
         success_distance: float | None = None,
         aim_reward: AIMRewardTransform | None = None,
+        episode_priority: Callable[[torch.Tensor], torch.Tensor] | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(reward_fn, *args, **kwargs)
         if success_distance is not None and success_distance < 0:
             raise ValueError(f"success_distance must be >= 0, got {success_distance}")
+        if episode_priority is not None and not isinstance(self.sampler, PrioritizedSampler):
+            raise ValueError(f"episode_priority needs a PrioritizedSampler, got {type(self.sampler).__name__}")
         self.success_distance = success_distance
         self.aim_reward = aim_reward
+        self.episode_priority = episode_priority
+        self._open_episode = torch.zeros(0, dtype=torch.long)  # storage indices of the unfinished episode
+
+    def extend(self, data: TensorDictBase, *args: Any, **kwargs: Any) -> torch.Tensor:
+        index = super().extend(data, *args, **kwargs)
+        if self.episode_priority is not None:
+            self._prioritise_episodes(torch.as_tensor(index).reshape(-1), data.reshape(-1))
+        return index
+
+    def _prioritise_episodes(self, index: torch.Tensor, data: TensorDictBase) -> None:
+        """New transitions get priority 0; each episode that ended in ``data``, its score over its length."""
+        self.sampler.update_priority(index, torch.zeros(len(index)))
+        indices = torch.cat([self._open_episode, index])
+        ends = data.get(self.end_key).reshape(-1).nonzero().squeeze(-1) + len(self._open_episode)
+        start = 0
+        for end in ends.tolist():
+            episode = self.storage.get(indices[start:end + 1])
+            goals = torch.cat([episode.get(self._root_achieved_key)[:1], episode.get(self.achieved_goal_key)])
+            score = torch.as_tensor(self.episode_priority(goals.float().cpu()), dtype=torch.float32)
+            self.sampler.update_priority(indices[start:end + 1], (score / len(episode)).expand(len(episode)))
+            start = end + 1
+        self._open_episode = indices[start:]
+
+    @property
+    def _root_achieved_key(self) -> NestedKey:
+        """The achieved goal before a step (the positions' first entry is the episode's start)."""
+        key = self.achieved_goal_key
+        return key[1:] if isinstance(key, tuple) and key[0] == "next" else key
+
+    def empty(self, empty_write_count: bool = True) -> None:
+        super().empty(empty_write_count=empty_write_count)
+        self._open_episode = torch.zeros(0, dtype=torch.long)
 
     def end_newest_episode(self) -> bool:
         """Marks the newest stored transition as the end of its episode (``truncated``, ``done``).
@@ -143,6 +191,7 @@ def make_her_replay_buffer(
     her_ratio: float = 0.8,
     success_distance: float | None = None,
     strategy: str = "future",
+    priority: str = "uniform",
     device: torch.device | str = "cpu",
 ) -> GoalReplayBuffer:
     """A :class:`GoalReplayBuffer` on a lazy tensor storage (by default HER's "future" strategy).
@@ -161,6 +210,9 @@ def make_her_replay_buffer(
             :class:`GoalReplayBuffer`; ``None`` keeps the stored flags (Fetch).
         strategy: where relabelled goals come from: ``"future"`` (later in the episode, as
             HER), ``"episode"`` (anywhere in it), ``"final"`` or ``"random"``.
+        priority: which transitions a batch draws: ``"uniform"``, or ``"energy"``: episodes in
+            proportion to the energy their object gained (:func:`trajectory_energy`, HGG's
+            default replay on Fetch; the achieved goal must be the object's 3-D position).
         device: where the storage lives (``"cuda"``: sampling and relabelling stay on the GPU).
 
     Returns:
@@ -173,6 +225,9 @@ def make_her_replay_buffer(
     """
     if capacity <= 0:
         raise ValueError(f"capacity must be positive, got {capacity}")
+    if priority not in REPLAY_PRIORITIES:
+        raise ValueError(f"priority must be one of {REPLAY_PRIORITIES}, got {priority!r}")
+    energy = priority == "energy"
     is_aim = isinstance(reward, AIMRewardTransform)
     return GoalReplayBuffer(
         stored_reward if is_aim else reward,  # the AIM reward is written after relabelling
@@ -183,8 +238,11 @@ def make_her_replay_buffer(
         achieved_goal_key=("next", "achieved_goal"),
         # no default batch size: the agent, the AIM and the curriculum each sample their own
         storage=LazyTensorStorage(capacity, device=device),
+        # alpha 1: drawn in proportion to the priority, as HGG does; beta 0: no importance weights
+        sampler=PrioritizedSampler(capacity, alpha=1.0, beta=0.0) if energy else None,
         success_distance=success_distance,
         aim_reward=reward if is_aim else None,
+        episode_priority=trajectory_energy if energy else None,
     )
 
 

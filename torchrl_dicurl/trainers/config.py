@@ -19,6 +19,7 @@ from typing import Any
 
 from torchrl.data.replay_buffers.her import HindsightStrategy
 
+from torchrl_dicurl.data.her import REPLAY_PRIORITIES
 from torchrl_dicurl.curriculum.selection import PICKS
 from torchrl_dicurl.curriculum.teachers.pool import POOL_ORDERS
 from torchrl_dicurl.envs.registration import FETCH_GOAL_AREAS
@@ -112,6 +113,9 @@ class AgentConfig:
         frames_per_batch: env steps per collected batch.
         updates_per_step: agent updates per env step.
         buffer_capacity, her_ratio: the HER replay buffer.
+        replay_priority: which transitions a batch draws, ``"uniform"`` (ours) or ``"energy"``
+            (episodes by the energy their object gained: HGG's and the authors' Fetch replay;
+            Fetch only).
         reward: SAC's replay reward, ``"aim"`` (Sec. 3.3) or ``"sparse"``.
         noise_std, random_eps: DDPG's exploration (HER's Gaussian noise and random actions).
         normalizer_clip: DDPG's running input normalisation clip.
@@ -137,6 +141,7 @@ class AgentConfig:
     updates_per_step: float = 1.0
     buffer_capacity: int = 1_000_000
     her_ratio: float = 0.8
+    replay_priority: str = "uniform"
     reward: str = "aim"
     noise_std: float = 0.2
     random_eps: float = 0.3
@@ -361,6 +366,7 @@ def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
         "agent.algorithm": (cfg.agent.algorithm, AGENTS),
         "agent.target_update": (cfg.agent.target_update, ("step", "batch")),
         "agent.reward": (cfg.agent.reward, ("aim", "sparse")),
+        "agent.replay_priority": (cfg.agent.replay_priority, REPLAY_PRIORITIES),
         "curriculum.selection_cost": (cfg.curriculum.selection_cost, ("spread", "distance")),
         "curriculum.selection_pick": (cfg.curriculum.selection_pick, PICKS),
         "curriculum.pool_order": (cfg.curriculum.pool_order, POOL_ORDERS),
