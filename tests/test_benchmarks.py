@@ -488,6 +488,30 @@ def test_fetch_contact_tells_a_touched_and_a_lifted_object_from_an_untouched_one
     assert stats[0]["closest"] == pytest.approx(gripper_to_object.item(), abs=1e-5)
 
 
+def test_curriculum_lift_counts_goals_above_the_table_per_window_of_a_running_run(tmp_path):
+    import curriculum_lift as cl
+
+    table = cl.table_height("FetchPickAndPlace")
+    assert table == pytest.approx(0.4247, abs=1e-3)  # the object's resting height in the env
+    run = tmp_path / "FetchPickAndPlace" / "dicurl" / "seed0"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text(json.dumps({"config": {"env": {"name": "FetchPickAndPlace"}, "method": "dicurl",
+                                                         "seed": 0}}))  # still going: no summary.json
+    (run / "metrics.csv").write_text("env_steps,success_rate\n2500,0.0\n")
+    heights = {2500: [0.0, 0.01, 0.05, 0.30], 5000: [0.0, 0.0], 30000: [0.021]}  # metres above the table
+    rows = [[steps, 1, 1.3, 1.0, table + h] for steps, hs in heights.items() for h in hs]
+    with (run / "curriculum_goals.csv").open("w", newline="") as f:
+        csv.writer(f).writerows([["env_steps", "update", "goal_0", "goal_1", "goal_2"], *rows])
+
+    windows = cl.lift_by_window(run / "curriculum_goals.csv", table, window=25_000)
+    assert [(w["start"], w["goals"], w["share_lifted"]) for w in windows] == [(0, 6, 2 / 6), (25_000, 1, 1.0)]
+    assert windows[0]["highest_cm"] == pytest.approx(30.0, abs=1e-4)
+    text = cl.main([str(run), "--window", "25000"])
+    assert text.splitlines()[2] == "| seed0 | 0-25k | 6 | 0.33 | 30.0 |"
+    with pytest.raises(SystemExit):
+        cl.main([str(run), "--window", "0"])
+
+
 def test_gpu_check_trains_and_finds_a_tensor_off_the_device(tmp_path):
     """The device check passes a run whose parts are all on the device and names one that is not."""
     import gpu_check
