@@ -386,6 +386,13 @@ def test_energy_replay_priorities_are_the_episodes_energies_and_survive_a_resume
         build_run(tiny_config("agent.replay_priority=energy", f"output_dir={tmp_path / 'maze'}"))  # 2-D goals
 
 
+def test_the_fetch_recipe_runs_eq11_as_the_committed_fetch_runs():
+    """50 Eq. 11 steps at batch 256 per refresh (``benchmarks/results/fetch_cpu``): at the mazes'
+    authors' 300 at 700 the refresh takes most of a Fetch run's time."""
+    c = compose_config("train_fetch", ["method=dicurl"]).curriculum
+    assert (c.iterations, c.batch_size, c.every_episodes) == (50, 256, 50)
+
+
 @pytest.mark.parametrize("selection_cost, start_weight", [("distance", 3.0), ("spread", 0.0)])
 def test_dicurl_selection_cost_on_fetch(fetch_config, selection_cost, start_weight):
     """The authors' Fetch code: HGG's distance + 3 x start distance on generated goals."""

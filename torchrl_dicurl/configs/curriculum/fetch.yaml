@@ -3,6 +3,11 @@
 # HGG's distance plus 3 x the start distance (Eq. 11 weights 5 / 1 / 1); the AIM trains on
 # the agent's buffer; no residual goals.
 every_episodes: 50
+# 50 Eq. 11 steps at batch 256 per refresh, as every committed Fetch run and the mazes (the
+# authors: 540 steps over the pooled episodes' final states). At 300 x 700 the refresh took
+# 61 % of a 5,000-step PickAndPlace run's time (cProfile, 2026-12-23).
+iterations: 50
+batch_size: 256
 pool_trajectories: 1000
 pool_min_displacement: 0.01
 pool_repeat_to_capacity: true
