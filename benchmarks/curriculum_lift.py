@@ -62,7 +62,7 @@ def markdown(rows_by_run: dict[str, list[dict[str, float]]], window: int) -> str
              "|---|---|---:|---:|---:|"]
     for name, rows in rows_by_run.items():
         for r in rows:
-            span = f"{r['start'] // 1000:.0f}-{(r['start'] + window) // 1000:.0f}k"
+            span = f"{r['start'] / 1000:g}-{(r['start'] + window) / 1000:g}k"
             lines.append(f"| {name} | {span} | {r['goals']} | {r['share_lifted']:.2f} | {r['highest_cm']:.1f} |")
     return "\n".join(lines)
 
