@@ -38,12 +38,20 @@ def table_height(env_name: str) -> float:
 
 
 def lift_by_window(goals_csv: Path, table_z: float, window: int) -> list[dict[str, float]]:
-    """One row per window of env steps: ``start``, ``goals``, ``share_lifted``, ``highest_cm``.
+    """The curriculum's goals above the table, window by window.
 
     Args:
         goals_csv: a run's curriculum goals (``env_steps``, ``goal_0``.. ``goal_2``; z last).
         table_z: the table surface's z.
         window: env steps per row.
+
+    Returns:
+        One row per window that holds goals: ``start`` (its first env step), ``goals`` (how
+        many), ``share_lifted`` (the share more than 2 cm above the table) and ``highest_cm``.
+
+    Examples:
+        >>> rows = lift_by_window(Path("runs/FetchPickAndPlace/dicurl/seed0/curriculum_goals.csv"),
+        ...                       table_height("FetchPickAndPlace"), window=25_000)  # doctest: +SKIP
     """
     heights: dict[int, list[float]] = {}
     with goals_csv.open() as f:
@@ -68,6 +76,7 @@ def markdown(rows_by_run: dict[str, list[dict[str, float]]], window: int) -> str
 
 
 def main(argv: Sequence[str] | None = None) -> str:
+    """Reads the runs named in ``argv`` and logs (and returns) their table."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("run_dirs", nargs="+", type=Path)
     parser.add_argument("--window", type=int, default=25_000, help="env steps per row")
@@ -82,7 +91,8 @@ def main(argv: Sequence[str] | None = None) -> str:
         goals_csv = run_dir / f"{GOALS_TABLE}.csv"
         if not goals_csv.is_file():
             parser.error(f"{run_dir} has no {goals_csv.name} (a method without a curriculum?)")
-        heights.setdefault(env, table_height(env))
+        if env not in heights:
+            heights[env] = table_height(env)
         rows_by_run[name] = lift_by_window(goals_csv, heights[env], args.window)
     text = markdown(rows_by_run, args.window)
     LOGGER.info("%s", text)

@@ -369,8 +369,7 @@ def test_aim_train_goal_is_the_goal_eq4_fits_the_potential_towards(fetch_config,
         assert bool(loss(moved) != base) is read, name
 
 
-def test_energy_replay_priorities_are_the_episodes_energies_and_survive_a_resume(fetch_config, tiny_config,
-                                                                                 tmp_path):
+def test_energy_replay_priorities_are_the_episodes_energies_and_survive_a_resume(fetch_config, tiny_config):
     """``agent.replay_priority=energy``: HGG's and the authors' replay, its sum tree in the checkpoint."""
     train(fetch_config("method=dicurl", "agent.replay_priority=energy", "total_steps=200"))
     run = build_run(fetch_config("method=dicurl", "agent.replay_priority=energy", "total_steps=300"))
@@ -380,10 +379,14 @@ def test_energy_replay_priorities_are_the_episodes_energies_and_survive_a_resume
     positions = torch.cat([stored["achieved_goal"][:, :1], stored["next", "achieved_goal"]], dim=1)
     tree = run.replay_buffer.sampler._sum_tree
     priorities = torch.tensor([tree[i] for i in range(200)]).reshape(4, 50)
-    torch.testing.assert_close(priorities, (trajectory_energy(positions) / 50).unsqueeze(-1).expand(4, 50),
-                               atol=1e-7, rtol=1e-5)
+    energies = trajectory_energy(positions)
+    assert (energies > 0).all()  # a resting object still settles a little in its first steps
+    # the sampler's tree holds (priority + eps) ** alpha, with eps 1e-8 and alpha 1: an empty tree
+    # (0), TorchRL's default for new data (1) or another energy would all differ
+    expected = (energies / 50 + 1e-8).unsqueeze(-1).expand(4, 50)
+    torch.testing.assert_close(priorities, expected, rtol=1e-3, atol=0.0)
     with pytest.raises(ValueError, match="replay_priority=energy weighs an object"):
-        build_run(tiny_config("agent.replay_priority=energy", f"output_dir={tmp_path / 'maze'}"))  # 2-D goals
+        tiny_config("agent.replay_priority=energy")  # a maze: 2-D goals, no object
 
 
 def test_the_fetch_recipe_runs_eq11_as_the_committed_fetch_runs():

@@ -2,10 +2,11 @@
 energy priority."""
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
-from torchrl.data import LazyTensorStorage
+from torchrl.data import LazyTensorStorage, PrioritizedSampler
 
 from torchrl_dicurl import AIMLoss, AIMRewardTransform
 from torchrl_dicurl.data import GoalReplayBuffer, make_her_replay_buffer, trajectory_energy
@@ -91,10 +92,13 @@ def test_her_buffer_keeps_sampling_once_its_storage_is_full():
 
 
 # ---------------------------------------------------------------------------- energy priority
+TABLE_Z = 0.42  # the object rests on a table: heights count from where it starts, not from 0
+
+
 def _lifting_episode(lift: float, steps: int = 50) -> TensorDict:
-    """One episode whose object rises steadily by ``lift`` metres (0: it never moves)."""
-    positions = torch.zeros(steps + 1, 3)
-    positions[1:, 2] = torch.linspace(lift / steps, lift, steps)
+    """One episode whose object, resting on the table, rises steadily by ``lift`` metres."""
+    positions = torch.full((steps + 1, 3), TABLE_Z)
+    positions[1:, 2] += torch.linspace(lift / steps, lift, steps)
     done = torch.zeros(steps, 1, dtype=torch.bool)
     done[-1] = True
     return TensorDict({
@@ -104,12 +108,21 @@ def _lifting_episode(lift: float, steps: int = 50) -> TensorDict:
     }, [steps])
 
 
+def _positions(episode: TensorDict) -> torch.Tensor:
+    return torch.cat([episode["achieved_goal"][:1], episode["next", "achieved_goal"]])
+
+
+def _draws(rb, n: int = 6000, steps: int = 50) -> torch.Tensor:
+    """How often each 50-step block of storage is drawn (the CPU sampler draws with numpy)."""
+    np.random.seed(0)
+    return torch.bincount(rb.sample(n)["index"] // steps, minlength=len(rb) // steps + 1)
+
+
 def test_trajectory_energy_is_the_clipped_gain_of_potential_and_kinetic_energy():
-    still = torch.zeros(51, 3)
-    pushed = torch.zeros(51, 3)
-    pushed[1:, 0] = torch.arange(1, 51) * 0.004  # 0.1 m/s along the table
-    lifted = _lifting_episode(0.2)["next", "achieved_goal"]
-    lifted = torch.cat([torch.zeros(1, 3), lifted])
+    still = torch.full((51, 3), TABLE_Z)
+    pushed = still.clone()
+    pushed[1:, 0] += torch.arange(1, 51) * 0.004  # 0.1 m/s along the table
+    lifted = _positions(_lifting_episode(0.2))
     energy = trajectory_energy(torch.stack([still, pushed, lifted]))
     # pushing: only the first step gains, 0.5 * 0.1^2; lifting: m g h over the rise (each step's
     # gain under the clip) plus the first step's kinetic energy, 0.5 * (0.004 / 0.04)^2
@@ -124,28 +137,72 @@ def test_energy_priority_replays_episodes_in_proportion_to_their_energy():
     lifts = [0.0, 0.0, 0.2, 0.0, 0.1, 0.0]
     for lift in lifts:
         rb.extend(_lifting_episode(lift))
-    unfinished = _lifting_episode(0.3)[:25]
+    whole = _lifting_episode(0.3)
+    unfinished = whole[:25].clone()
     unfinished["next", "done"].zero_()
     rb.extend(unfinished)
 
-    drawn = torch.bincount(rb.sample(6000)["index"] // 50, minlength=len(lifts) + 1)
+    drawn = _draws(rb)
     assert drawn[[0, 1, 3, 5, 6]].sum() == 0  # untouched objects, and the episode still running
     assert drawn[2] / drawn[4] == pytest.approx(1.96 / 0.985, rel=0.1)  # the energies' ratio
 
-    rest = _lifting_episode(0.3)[25:]
-    rest["achieved_goal"][0] = unfinished["next", "achieved_goal"][-1]
-    rb.extend(rest)  # the episode ends: all 50 of its steps now draw by its energy
-    drawn = torch.bincount(rb.sample(6000)["index"] // 50, minlength=len(lifts) + 1)
+    rb.extend(whole[25:])  # the episode ends: all 50 of its steps, stored in two batches, are one episode
+    tree = rb.sampler._sum_tree
+    priorities = torch.tensor([tree[i] for i in range(300, 350)])
+    torch.testing.assert_close(priorities, (trajectory_energy(_positions(whole)) / 50).expand(50))
+    drawn = _draws(rb)
     assert drawn[6] > drawn[2] > drawn[4] > 0
+
+
+def test_energy_priority_weighs_episodes_not_steps():
+    """A 25-step episode that lifts as high as a 50-step one is drawn as often, each of its steps twice as often."""
+    rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=1000, her_ratio=0.0, priority="energy")
+    rb.extend(_lifting_episode(0.2, steps=50))
+    rb.extend(_lifting_episode(0.2, steps=25))
+    np.random.seed(0)
+    index = rb.sample(6000)["index"]
+    assert (index < 50).float().mean() == pytest.approx(0.5, abs=0.05)
+
+
+def test_a_cut_episode_is_scored_when_it_is_closed():
+    """What a resumed run does with the episode its checkpoint cut (``end_newest_episode``)."""
+    rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=1000, her_ratio=0.0, priority="energy")
+    rb.extend(_lifting_episode(0.1))
+    cut = _lifting_episode(0.3)[:30].clone()
+    cut["next", "done"].zero_()
+    rb.extend(cut)
+    assert rb.sampler._sum_tree[60] < 1e-6
+    assert rb.end_newest_episode()
+    torch.testing.assert_close(torch.tensor(rb.sampler._sum_tree[60]), trajectory_energy(_positions(cut)) / 30)
 
 
 def test_uniform_priority_draws_every_episode_and_bad_priorities_are_refused():
     rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=1000, her_ratio=0.0)
     for lift in (0.0, 0.2):
         rb.extend(_lifting_episode(lift))
-    assert (torch.bincount(rb.sample(2000)["index"] // 50) > 800).all()
+    assert (_draws(rb, 2000)[:2] > 800).all()
     with pytest.raises(ValueError, match="priority must be one of"):
         make_her_replay_buffer(lambda td: td["next", "reward"], priority="td_error")
     with pytest.raises(ValueError, match="needs a PrioritizedSampler"):
         GoalReplayBuffer(lambda td: td["next", "reward"], storage=LazyTensorStorage(10),
                          episode_priority=trajectory_energy)
+    with pytest.raises(ValueError, match="achieved_goal_key"):
+        GoalReplayBuffer(lambda td: td["next", "reward"], storage=LazyTensorStorage(10),
+                         sampler=PrioritizedSampler(10, 1.0, 0.0), episode_priority=trajectory_energy)
+    negative = GoalReplayBuffer(lambda td: td["next", "reward"], storage=LazyTensorStorage(100),
+                                sampler=PrioritizedSampler(100, 1.0, 0.0), achieved_goal_key=("next", "achieved_goal"),
+                                episode_priority=lambda positions: -trajectory_energy(positions))
+    with pytest.raises(ValueError, match="finite score >= 0"):
+        negative.extend(_lifting_episode(0.2))
+
+
+def test_energy_priorities_survive_a_dump_and_load(tmp_path):
+    """How a run's checkpoint saves the buffer: the lifted episode still draws, the still one not."""
+    rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=1000, her_ratio=0.0, priority="energy")
+    for lift in (0.0, 0.2):
+        rb.extend(_lifting_episode(lift))
+    rb.dumps(tmp_path / "rb")
+    loaded = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=1000, her_ratio=0.0, priority="energy")
+    loaded.loads(tmp_path / "rb")
+    assert [loaded.sampler._sum_tree[i] for i in range(100)] == [rb.sampler._sum_tree[i] for i in range(100)]
+    assert _draws(loaded)[0] == 0 and _draws(loaded)[1] == 6000

@@ -318,6 +318,12 @@ def test_curriculum_aim_goal_chooses_the_goal_of_the_aim_term(tiny_config, choic
     assert run.proposer.training_step.loss.tensor_keys.task_goal == key
 
 
+def test_an_aim_fitted_to_task_goals_cannot_reward_the_agent(tiny_config):
+    with pytest.raises(ValueError, match="aim_train_goal=task fits the AIM towards the task goal only"):
+        tiny_config("curriculum.aim_train_goal=task")  # the maze recipe rewards SAC with the AIM
+    assert tiny_config("curriculum.aim_train_goal=task", "agent.reward=sparse").curriculum.aim_train_goal == "task"
+
+
 @pytest.mark.parametrize("name", ["curriculum.aim_goal", "curriculum.aim_train_goal", "curriculum.selection_pick"])
 def test_unknown_curriculum_choice_raises(tiny_config, name):
     with pytest.raises(ValueError, match=name):

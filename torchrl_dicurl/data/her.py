@@ -49,7 +49,8 @@ class GoalReplayBuffer(HERReplayBuffer):
       prioritisation on Fetch), steps uniformly within one. Each transition's priority in the
       buffer's :class:`~torchrl.data.PrioritizedSampler` is its episode's score over the
       episode's length, set when the episode ends; until then it is 0 and the transition
-      is (nearly) never drawn, as in HGG, which stores whole episodes. Stored by one env.
+      is (nearly) never drawn, as in HGG, which stores whole episodes. Stored by one env;
+      with a CUDA storage the priorities stay on the CPU (the sampler's ``device="cpu"``).
 
     It also works once its storage is full: TorchRL 0.14.1 keys its episode-end cache on
     ``(len, last write cursor, is_full)`` and the tensor cursor makes that key's ``!=``
@@ -63,8 +64,9 @@ class GoalReplayBuffer(HERReplayBuffer):
         aim_reward: an :class:`~torchrl_dicurl.transforms.AIMRewardTransform` writing the
             AIM reward of every sampled transition.
         episode_priority: ``(T + 1, goal_dim) achieved goals -> score >= 0`` of a finished
-            episode (see above); needs a :class:`~torchrl.data.PrioritizedSampler` with
-            ``alpha=1`` (what :func:`make_her_replay_buffer` builds for ``priority="energy"``).
+            episode (see above); needs a :class:`~torchrl.data.PrioritizedSampler` on the CPU
+            with ``alpha=1`` (what :func:`make_her_replay_buffer` builds for
+            ``priority="energy"``) and ``achieved_goal_key=("next", ...)``.
         **kwargs: :class:`~torchrl.data.HERReplayBuffer`'s (``her_ratio``, ``strategy``,
             ``storage``, keys, ...).
 
@@ -98,42 +100,47 @@ class GoalReplayBuffer(HERReplayBuffer):
         super().__init__(reward_fn, *args, **kwargs)
         if success_distance is not None and success_distance < 0:
             raise ValueError(f"success_distance must be >= 0, got {success_distance}")
-        if episode_priority is not None and not isinstance(self.sampler, PrioritizedSampler):
-            raise ValueError(f"episode_priority needs a PrioritizedSampler, got {type(self.sampler).__name__}")
+        if episode_priority is not None:
+            _check_episode_priority_setup(self)
         self.success_distance = success_distance
         self.aim_reward = aim_reward
         self.episode_priority = episode_priority
-        self._open_episode = torch.zeros(0, dtype=torch.long)  # storage indices of the unfinished episode
 
     def extend(self, data: TensorDictBase, *args: Any, **kwargs: Any) -> torch.Tensor:
+        """Stores transitions (TorchRL's ``extend``); with ``episode_priority``, also sets their
+        priorities: 0 for now, and each episode that ends in ``data`` gets its score."""
         index = super().extend(data, *args, **kwargs)
         if self.episode_priority is not None:
-            self._prioritise_episodes(torch.as_tensor(index).reshape(-1), data.reshape(-1))
+            index = torch.as_tensor(index).reshape(-1)
+            self.sampler.update_priority(index, torch.zeros(len(index)))
+            ends = data.get(self.end_key).reshape(-1).cpu()
+            for end in index[ends].tolist():
+                self._prioritise_episode(end)
         return index
 
-    def _prioritise_episodes(self, index: torch.Tensor, data: TensorDictBase) -> None:
-        """New transitions get priority 0; each episode that ended in ``data``, its score over its length."""
-        self.sampler.update_priority(index, torch.zeros(len(index)))
-        indices = torch.cat([self._open_episode, index])
-        ends = data.get(self.end_key).reshape(-1).nonzero().squeeze(-1) + len(self._open_episode)
-        start = 0
-        for end in ends.tolist():
-            episode = self.storage.get(indices[start:end + 1])
-            goals = torch.cat([episode.get(self._root_achieved_key)[:1], episode.get(self.achieved_goal_key)])
-            score = torch.as_tensor(self.episode_priority(goals.float().cpu()), dtype=torch.float32)
-            self.sampler.update_priority(indices[start:end + 1], (score / len(episode)).expand(len(episode)))
-            start = end + 1
-        self._open_episode = indices[start:]
+    def add(self, data: TensorDictBase) -> int:
+        """Stores one transition; with ``episode_priority``, as a batch of one (see :meth:`extend`)."""
+        if self.episode_priority is None:
+            return super().add(data)
+        return int(self.extend(data.unsqueeze(0))[0])
+
+    def _prioritise_episode(self, end: int) -> None:
+        """Gives the steps of the episode that ends at storage index ``end`` its score over its
+        length. The episode's start comes from the stored done flags (HER's episode ends), so
+        an episode stored over several batches, or over a checkpoint and a resume, is one."""
+        start, stop = self._get_episode_range(torch.tensor([end]), self._get_episode_ends(self.storage))
+        steps = torch.arange(int(start), int(stop) + 1)
+        episode = self.storage.get(steps)
+        positions = torch.cat([episode.get(self._root_achieved_key)[:1], episode.get(self.achieved_goal_key)])
+        score = torch.as_tensor(self.episode_priority(positions.float().cpu()), dtype=torch.float32)
+        if score.numel() != 1 or not bool(torch.isfinite(score)) or score < 0:
+            raise ValueError(f"episode_priority must give one finite score >= 0 per episode, got {score}")
+        self.sampler.update_priority(steps, (score / len(steps)).expand(len(steps)))
 
     @property
     def _root_achieved_key(self) -> NestedKey:
-        """The achieved goal before a step (the positions' first entry is the episode's start)."""
-        key = self.achieved_goal_key
-        return key[1:] if isinstance(key, tuple) and key[0] == "next" else key
-
-    def empty(self, empty_write_count: bool = True) -> None:
-        super().empty(empty_write_count=empty_write_count)
-        self._open_episode = torch.zeros(0, dtype=torch.long)
+        """The achieved goal before a step (the episode's start is the positions' first entry)."""
+        return self.achieved_goal_key[1:]
 
     def end_newest_episode(self) -> bool:
         """Marks the newest stored transition as the end of its episode (``truncated``, ``done``).
@@ -155,6 +162,9 @@ class GoalReplayBuffer(HERReplayBuffer):
             if transition.get(key, None) is not None:
                 transition.set(key, torch.ones_like(transition.get(key)))
         self.storage.set(newest, transition, set_cursor=False)
+        self._last_cache_key = (-1, None, False)  # HER's episode ends: one more now
+        if self.episode_priority is not None:  # the cut episode is whole now: score it
+            self._prioritise_episode(newest)
         return True
 
     def _sample(self, batch_size: int) -> tuple[Any, dict]:
@@ -174,6 +184,22 @@ class GoalReplayBuffer(HERReplayBuffer):
         if torch.is_tensor(cursor):
             cursor = tuple(cursor.reshape(-1).tolist())
         return length, cursor, full
+
+
+def _check_episode_priority_setup(buffer: GoalReplayBuffer) -> None:
+    """Episode priorities need a CPU :class:`PrioritizedSampler` and the achieved goal after each step."""
+    sampler = buffer.sampler
+    if not isinstance(sampler, PrioritizedSampler):
+        raise ValueError(f"episode_priority needs a PrioritizedSampler, got {type(sampler).__name__}")
+    storage_device = getattr(buffer.storage, "device", None)
+    if storage_device not in (None, "auto") and torch.device(storage_device).type != "cpu" and getattr(sampler, "_device", None) != torch.device("cpu"):
+        # without a device the sampler rebuilds its trees, empty, for a CUDA storage at the first sample
+        raise ValueError("episode_priority with a CUDA storage needs PrioritizedSampler(..., device='cpu'): "
+                         "its priorities are set on the CPU as episodes end")
+    key = buffer.achieved_goal_key
+    if not (isinstance(key, tuple) and key[0] == "next"):
+        raise ValueError(f"episode_priority needs achieved_goal_key=('next', ...), the goal reached after each "
+                         f"step, got {key!r}")
 
 
 def _terminate_on_success(data: TensorDictBase, achieved_key: NestedKey, goal_key: NestedKey, distance: float) -> None:
@@ -239,7 +265,7 @@ def make_her_replay_buffer(
         # no default batch size: the agent, the AIM and the curriculum each sample their own
         storage=LazyTensorStorage(capacity, device=device),
         # alpha 1: drawn in proportion to the priority, as HGG does; beta 0: no importance weights
-        sampler=PrioritizedSampler(capacity, alpha=1.0, beta=0.0) if energy else None,
+        sampler=PrioritizedSampler(capacity, alpha=1.0, beta=0.0, device="cpu") if energy else None,
         success_distance=success_distance,
         aim_reward=reward if is_aim else None,
         episode_priority=trajectory_energy if energy else None,

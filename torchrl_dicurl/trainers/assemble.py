@@ -451,9 +451,6 @@ def make_replay_buffer(cfg: TrainConfig, task: Task, aim_loss: AIMLoss | None) -
         return sparse_goal_reward(td["next", "achieved_goal"], td["desired_goal"], threshold)
 
     reward = AIMRewardTransform(aim_loss) if cfg.agent.reward == "aim" else sparse_reward
-    if cfg.agent.replay_priority == "energy" and task.goal_dim != 3:
-        raise ValueError(f"agent.replay_priority=energy weighs an object's height and speed: it needs 3-D "
-                         f"achieved goals (the Fetch tasks), and {cfg.env.name}'s are {task.goal_dim}-D.")
     return make_her_replay_buffer(
         reward, capacity=cfg.agent.buffer_capacity, her_ratio=cfg.agent.her_ratio,
         success_distance=threshold if cfg.env.terminate_on_success else None,

@@ -437,6 +437,13 @@ def validate(cfg: TrainConfig) -> None:
     if cfg.env.is_fetch and cfg.curriculum.residual_goals:
         errors.append(f"env={cfg.env.name} is a Fetch task: train it with examples/train_fetch.py (compose_config("
                       "'train_fetch')); residual goals and the maze curriculum need a maze")
+    if cfg.agent.replay_priority == "energy" and not cfg.env.is_fetch:
+        errors.append(f"agent.replay_priority=energy weighs an object's height and speed: it needs a Fetch task "
+                      f"(3-D achieved goals), not env={cfg.env.name}")
+    if cfg.curriculum.aim_train_goal == "task" and cfg.agent.reward == "aim":
+        errors.append("curriculum.aim_train_goal=task fits the AIM towards the task goal only, so its reward for the "
+                      "relabelled goals the agent trains on would mean nothing: use agent.reward=sparse (the Fetch "
+                      "recipe) or curriculum.aim_train_goal=pursued")
     if "goal_area" in cfg.env.kwargs:  # the field names the task in summaries and tables
         errors.append("set env.goal_area, not env.kwargs.goal_area")
     if errors:
