@@ -1,13 +1,17 @@
 """How high does a Fetch curriculum go? Its goals above the table, window by window.
 
-FetchPickAndPlace lifts half of its task goals by ``U(0, 0.45)`` m. A curriculum whose goals
-never leave the table gives the agent no reason to pick the object up, and a pushing policy
-then solves about half of the task's goals (issue #21). This script reads each run's
-``curriculum_goals.csv`` (the goals each refresh selected; nothing else is read, so it works
-on runs still going) and reports, for each window of ``--window`` env steps: how many goals
-the refreshes selected, the share of them more than 2 cm above the table (the ``lifted`` bar
-of ``fetch_contact.py``) and the highest. Heights are measured from the table surface, the
-object's resting height in the task's env.
+FetchPickAndPlace lifts half of its task goals by ``U(0, 0.45)`` m. A goal more than the
+success radius (5 cm) above the table cannot be reached by an object resting on it: only
+such goals ask the agent to pick the object up. A curriculum that never hands them out gives
+it no reason to, and a pushing policy then solves about half of the task's goals (issue #21).
+
+For each window of ``--window`` env steps this script reports, from each run's
+``curriculum_goals.csv`` (the goals each refresh selected), how many goals were selected, the
+share of them above the bar and the highest; and from ``curriculum_episodes.csv`` (every
+training episode's goal and success), the share of training episodes whose goal was above the
+bar, and the success rate on those and on the others. Nothing else is read, so it works on
+runs still going. Heights count from the table surface, the object's resting height in the
+task's env.
 
     python benchmarks/curriculum_lift.py runs/FetchPickAndPlace/dicurl/seed0 \\
         runs/FetchPickAndPlace/dicurl_aimtask/seed0 --window 25000
@@ -20,58 +24,84 @@ import logging
 from collections.abc import Sequence
 from pathlib import Path
 
-from fetch_contact import LIFTED  # benchmarks/ holds scripts, not a package
 from torchrl_dicurl.envs import gym_unwrapped, make_env
-from torchrl_dicurl.trainers.run_logger import GOALS_TABLE
+from torchrl_dicurl.trainers.run_logger import EPISODES_TABLE, GOALS_TABLE
 from torchrl_dicurl.viz.runs import load_summary, run_names
 
 LOGGER = logging.getLogger(__name__)
 
 
-def table_height(env_name: str) -> float:
-    """The z of the table surface (the object's resting height) in ``env_name``."""
+def table_and_radius(env_name: str) -> tuple[float, float]:
+    """The z of the table surface (the object's resting height) and the success radius of ``env_name``."""
     env = make_env(env_name)
     try:
-        return float(gym_unwrapped(env).height_offset)
+        fetch = gym_unwrapped(env)
+        return float(fetch.height_offset), float(fetch.distance_threshold)
     finally:
         env.close()
 
 
-def lift_by_window(goals_csv: Path, table_z: float, window: int) -> list[dict[str, float]]:
-    """The curriculum's goals above the table, window by window.
+def _by_window(table: Path, window: int) -> dict[int, list[dict[str, str]]]:
+    rows: dict[int, list[dict[str, str]]] = {}
+    if table.is_file():
+        with table.open() as f:
+            for row in csv.DictReader(f):
+                rows.setdefault(int(row["env_steps"]) // window, []).append(row)
+    return rows
+
+
+def _rate(values: list[float]) -> float:
+    return sum(values) / len(values) if values else float("nan")
+
+
+def lift_by_window(run_dir: Path, table_z: float, above: float, window: int) -> list[dict[str, float]]:
+    """A run's curriculum goals above the table, window by window.
 
     Args:
-        goals_csv: a run's curriculum goals (``env_steps``, ``goal_0``.. ``goal_2``; z last).
+        run_dir: the run (its ``curriculum_goals.csv`` and, if there, ``curriculum_episodes.csv``;
+            goals in ``goal_0``.. ``goal_2``, z last).
         table_z: the table surface's z.
+        above: the bar, in metres above the table (the success radius).
         window: env steps per row.
 
     Returns:
-        One row per window that holds goals: ``start`` (its first env step), ``goals`` (how
-        many), ``share_lifted`` (the share more than 2 cm above the table) and ``highest_cm``.
+        One row per window: ``start`` (its first env step); ``goals``, ``share_high`` (the
+        share above the bar) and ``highest_cm`` of the selected goals (NaN without any);
+        ``episodes``, ``share_episodes_high``, ``success_high`` and ``success_low`` of the
+        training episodes (NaN without any).
 
     Examples:
-        >>> rows = lift_by_window(Path("runs/FetchPickAndPlace/dicurl/seed0/curriculum_goals.csv"),
-        ...                       table_height("FetchPickAndPlace"), window=25_000)  # doctest: +SKIP
+        >>> rows = lift_by_window(Path("runs/FetchPickAndPlace/dicurl/seed0"),
+        ...                       *table_and_radius("FetchPickAndPlace"), window=25_000)  # doctest: +SKIP
     """
-    heights: dict[int, list[float]] = {}
-    with goals_csv.open() as f:
-        for row in csv.DictReader(f):
-            heights.setdefault(int(row["env_steps"]) // window, []).append(float(row["goal_2"]) - table_z)
-    return [
-        {"start": k * window, "goals": len(h), "share_lifted": sum(z > LIFTED for z in h) / len(h),
-         "highest_cm": 100 * max(h)}
-        for k, h in sorted(heights.items())
-    ]
+    goals = _by_window(run_dir / f"{GOALS_TABLE}.csv", window)
+    episodes = _by_window(run_dir / f"{EPISODES_TABLE}.csv", window)
+    out = []
+    for k in sorted(set(goals) | set(episodes)):
+        heights = [float(r["goal_2"]) - table_z for r in goals.get(k, [])]
+        trained = [(float(r["goal_2"]) - table_z > above, float(r["success"])) for r in episodes.get(k, [])]
+        out.append({
+            "start": k * window, "goals": len(heights), "share_high": _rate([h > above for h in heights]),
+            "highest_cm": 100 * max(heights) if heights else float("nan"), "episodes": len(trained),
+            "share_episodes_high": _rate([high for high, _ in trained]),
+            "success_high": _rate([s for high, s in trained if high]),
+            "success_low": _rate([s for high, s in trained if not high]),
+        })
+    return out
 
 
-def markdown(rows_by_run: dict[str, list[dict[str, float]]], window: int) -> str:
+def markdown(rows_by_run: dict[str, list[dict[str, float]]], window: int, above: float) -> str:
     """The rows of every run as one markdown table."""
-    lines = [f"| run | env steps | goals selected | > {100 * LIFTED:.0f} cm above the table | highest (cm) |",
-             "|---|---|---:|---:|---:|"]
+    bar = f"{100 * above:.0f} cm"
+    lines = [f"| run | env steps | goals selected | > {bar} above the table | highest (cm) | training episodes "
+             f"| on goals > {bar} up | their success | success on the others |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, rows in rows_by_run.items():
         for r in rows:
             span = f"{r['start'] / 1000:g}-{(r['start'] + window) / 1000:g}k"
-            lines.append(f"| {name} | {span} | {r['goals']} | {r['share_lifted']:.2f} | {r['highest_cm']:.1f} |")
+            lines.append(f"| {name} | {span} | {r['goals']} | {r['share_high']:.2f} | {r['highest_cm']:.1f} "
+                         f"| {r['episodes']} | {r['share_episodes_high']:.2f} | {r['success_high']:.2f} "
+                         f"| {r['success_low']:.2f} |")
     return "\n".join(lines)
 
 
@@ -83,18 +113,20 @@ def main(argv: Sequence[str] | None = None) -> str:
     args = parser.parse_args(argv)
     if args.window <= 0:
         parser.error(f"--window must be positive, got {args.window}")
-    rows_by_run, heights = {}, {}
+    rows_by_run, envs = {}, {}
     for name, run_dir in zip(run_names(args.run_dirs), args.run_dirs):
         env = load_summary(run_dir)["env"]
         if not env.startswith("Fetch"):
             parser.error(f"{run_dir} is a {env} run: heights above the table need a Fetch task")
-        goals_csv = run_dir / f"{GOALS_TABLE}.csv"
-        if not goals_csv.is_file():
-            parser.error(f"{run_dir} has no {goals_csv.name} (a method without a curriculum?)")
-        if env not in heights:
-            heights[env] = table_height(env)
-        rows_by_run[name] = lift_by_window(goals_csv, heights[env], args.window)
-    text = markdown(rows_by_run, args.window)
+        if not (run_dir / f"{GOALS_TABLE}.csv").is_file():
+            parser.error(f"{run_dir} has no {GOALS_TABLE}.csv (a method without a curriculum?)")
+        if env not in envs:
+            envs[env] = table_and_radius(env)
+        rows_by_run[name] = lift_by_window(run_dir, *envs[env], args.window)
+    radii = {radius for _, radius in envs.values()}
+    if len(radii) > 1:
+        parser.error(f"the runs' tasks have different success radii {sorted(radii)}: report them apart")
+    text = markdown(rows_by_run, args.window, radii.pop())
     LOGGER.info("%s", text)
     return text
 

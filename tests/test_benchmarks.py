@@ -491,23 +491,29 @@ def test_fetch_contact_tells_a_touched_and_a_lifted_object_from_an_untouched_one
 def test_curriculum_lift_counts_goals_above_the_table_per_window_of_a_running_run(tmp_path):
     import curriculum_lift as cl
 
-    table = cl.table_height("FetchPickAndPlace")
-    assert table == pytest.approx(0.4247, abs=1e-3)  # the object's resting height in the env
+    table, radius = cl.table_and_radius("FetchPickAndPlace")
+    assert table == pytest.approx(0.4247, abs=1e-3) and radius == 0.05  # the object's resting height
     run = tmp_path / "FetchPickAndPlace" / "dicurl" / "seed0"
     run.mkdir(parents=True)
     (run / "run.json").write_text(json.dumps({"config": {"env": {"name": "FetchPickAndPlace"}, "method": "dicurl",
                                                          "seed": 0}}))  # still going: no summary.json
     (run / "metrics.csv").write_text("env_steps,success_rate\n2500,0.0\n")
-    heights = {2500: [0.0, 0.01, 0.05, 0.30], 5000: [0.0, 0.0], 30000: [0.021]}  # metres above the table
-    rows = [[steps, 1, 1.3, 1.0, table + h] for steps, hs in heights.items() for h in hs]
+    heights = {2500: [0.0, 0.04, 0.06, 0.30], 5000: [0.0, 0.0], 30000: [0.051]}  # metres above the table
     with (run / "curriculum_goals.csv").open("w", newline="") as f:
-        csv.writer(f).writerows([["env_steps", "update", "goal_0", "goal_1", "goal_2"], *rows])
+        csv.writer(f).writerows([["env_steps", "update", "goal_0", "goal_1", "goal_2"],
+                                 *([steps, 1, 1.3, 1.0, table + h] for steps, hs in heights.items() for h in hs)])
+    episodes = [(50, 0.1, 1), (100, 0.0, 1), (150, 0.0, 0), (26000, 0.2, 0)]  # (env steps, height, success)
+    with (run / "curriculum_episodes.csv").open("w", newline="") as f:
+        csv.writer(f).writerows([["env_steps", "episode", "goal_id", "success", "goal_0", "goal_1", "goal_2"],
+                                 *([steps, i, 0, ok, 1.3, 1.0, table + h] for i, (steps, h, ok) in enumerate(episodes))])
 
-    windows = cl.lift_by_window(run / "curriculum_goals.csv", table, window=25_000)
-    assert [(w["start"], w["goals"], w["share_lifted"]) for w in windows] == [(0, 6, 2 / 6), (25_000, 1, 1.0)]
-    assert windows[0]["highest_cm"] == pytest.approx(30.0, abs=1e-4)
+    first, second = cl.lift_by_window(run, table, radius, window=25_000)
+    assert (first["start"], first["goals"], first["share_high"], first["episodes"]) == (0, 6, 2 / 6, 3)
+    assert first["highest_cm"] == pytest.approx(30.0, abs=1e-4)
+    assert (first["share_episodes_high"], first["success_high"], first["success_low"]) == (1 / 3, 1.0, 0.5)
+    assert (second["start"], second["goals"], second["share_high"], second["success_high"]) == (25_000, 1, 1.0, 0.0)
     text = cl.main([str(run), "--window", "25000"])
-    assert text.splitlines()[2] == "| seed0 | 0-25k | 6 | 0.33 | 30.0 |"
+    assert text.splitlines()[2] == "| seed0 | 0-25k | 6 | 0.33 | 30.0 | 3 | 0.33 | 1.00 | 0.50 |"
     with pytest.raises(SystemExit):
         cl.main([str(run), "--window", "0"])
 
