@@ -192,7 +192,8 @@ def _check_episode_priority_setup(buffer: GoalReplayBuffer) -> None:
     if not isinstance(sampler, PrioritizedSampler):
         raise ValueError(f"episode_priority needs a PrioritizedSampler, got {type(sampler).__name__}")
     storage_device = getattr(buffer.storage, "device", None)
-    if storage_device not in (None, "auto") and torch.device(storage_device).type != "cpu" and getattr(sampler, "_device", None) != torch.device("cpu"):
+    on_cuda = storage_device not in (None, "auto") and torch.device(storage_device).type != "cpu"
+    if on_cuda and getattr(sampler, "_device", None) != torch.device("cpu"):
         # without a device the sampler rebuilds its trees, empty, for a CUDA storage at the first sample
         raise ValueError("episode_priority with a CUDA storage needs PrioritizedSampler(..., device='cpu'): "
                          "its priorities are set on the CPU as episodes end")
