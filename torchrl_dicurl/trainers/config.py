@@ -19,9 +19,9 @@ from typing import Any
 
 from torchrl.data.replay_buffers.her import HindsightStrategy
 
-from torchrl_dicurl.data.her import REPLAY_PRIORITIES
 from torchrl_dicurl.curriculum.selection import PICKS
 from torchrl_dicurl.curriculum.teachers.pool import POOL_ORDERS
+from torchrl_dicurl.data.her import REPLAY_PRIORITIES
 from torchrl_dicurl.envs.registration import FETCH_GOAL_AREAS
 from torchrl_dicurl.modules.diffusion import REVERSE_VARIANCES
 from torchrl_dicurl.objectives.aim import AIM_FITS, AIM_SCALES
