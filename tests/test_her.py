@@ -206,3 +206,13 @@ def test_energy_priorities_survive_a_dump_and_load(tmp_path):
     loaded.loads(tmp_path / "rb")
     assert [loaded.sampler._sum_tree[i] for i in range(100)] == [rb.sampler._sum_tree[i] for i in range(100)]
     assert _draws(loaded)[0] == 0 and _draws(loaded)[1] == 6000
+
+
+def test_energy_priority_add_stores_one_transition_as_a_batch_of_one():
+    rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=1000, her_ratio=0.0, priority="energy")
+    episode = _lifting_episode(0.2)
+    for step in range(50):
+        assert rb.add(episode[step]) == step
+    tree = rb.sampler._sum_tree
+    torch.testing.assert_close(torch.tensor([tree[i] for i in range(50)]),
+                               (trajectory_energy(_positions(episode)) / 50).expand(50))
