@@ -17,7 +17,7 @@ from torchrl.envs import Compose, DoubleToFloat, StepCounter, TransformedEnv, de
 from torchrl.envs.libs.gym import GymEnv
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_dicurl.curriculum import HGGGoalProposer, PassThroughGoalProposer
+from torchrl_dicurl.curriculum import HGGGoalProposer, PassThroughGoalProposer, RefreshContext
 from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env
 from torchrl_dicurl.envs.fetch import GOAL_CENTRE, GOAL_HALF_WIDTH, LIFT_HEIGHT, OBJECT_X_RANGE, OBJECT_Y_OFFSET
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
@@ -367,6 +367,37 @@ def test_aim_train_goal_is_the_goal_eq4_fits_the_potential_towards(fetch_config,
         moved = batch.clone()
         moved[name] = moved[name] + 0.1
         assert bool(loss(moved) != base) is read, name
+
+
+@pytest.mark.parametrize("data", ["replay", "pool_final"])
+def test_diffusion_data_is_where_eq11_batches_come_from(fetch_config, monkeypatch, data):
+    """``pool_final``: the authors' Fetch code trains the denoiser on the pooled episodes' final
+    steps (state, achieved goal and the AIM term's task goal together), not on replay."""
+    final_steps = []
+    sample = RefreshContext.sample_final_steps
+
+    def recording(ctx, batch_size, keys):
+        batch = sample(ctx, batch_size, keys)
+        final_steps.append((batch, ctx.pool.final_steps(keys)))
+        return batch
+
+    monkeypatch.setattr(RefreshContext, "sample_final_steps", recording)
+    run = build_run(fetch_config("method=dicurl", f"curriculum.diffusion_data={data}", "total_steps=200"))
+    run.trainer.train()
+    refreshes = run.trainer._modules["curriculum"].updates
+    assert refreshes >= 1
+    if data == "replay":
+        assert not final_steps
+        return
+    assert len(final_steps) == refreshes * run.proposer.training_step.iterations
+    for batch, pooled in final_steps:
+        assert set(batch.keys()) == {"observation", "achieved_goal", "task_goal"}
+        assert batch.batch_size == (64,)
+        rows = torch.cat([batch[k] for k in ("observation", "achieved_goal", "task_goal")], -1)
+        pooled_rows = torch.cat([pooled[k] for k in ("observation", "achieved_goal", "task_goal")], -1)
+        assert (rows[:, None] == pooled_rows[None]).all(-1).any(-1).all()  # each a pooled final step
+    with pytest.raises(ValueError, match="curriculum.diffusion_data"):
+        fetch_config("method=dicurl", "curriculum.diffusion_data=pool")
 
 
 def test_energy_replay_priorities_are_the_episodes_energies_and_survive_a_resume(fetch_config, tiny_config):

@@ -290,6 +290,23 @@ def test_diffusion_training_runs_at_every_kth_refresh_only(maze_batch):
         DiffusionTraining(training.loss, training.optimizer, every_refreshes=0)
 
 
+def test_diffusion_training_on_the_pooled_final_steps_reads_the_loss_in_keys(maze_batch):
+    diffusion = make_diffusion()
+    sac_loss = diffusion_training(diffusion).loss.loss.sac_loss
+    loss = DiffusionGoalLoss(diffusion, sac_loss, AIMLoss(AIMPotential(2)))
+    assert loss.in_keys == ["observation", "achieved_goal", "task_goal"]
+    assert DiffusionGoalLoss(diffusion, sac_loss, AIMLoss(AIMPotential(2)), xi_r=0.0,
+                             denoise_target="samples").in_keys == ["observation"]
+    training = DiffusionTraining(loss, torch.optim.Adam(diffusion.parameters(), lr=1e-3), 1, 8, data="pool_final")
+    with pytest.raises(KeyError, match="pass it in extra_keys"):  # the pool keeps only observations
+        training.run(maze_context(maze_batch))
+    pool = TrajectoryPool(10, extra_keys=("achieved_goal", "task_goal"))
+    pool.extend(maze_batch)
+    assert training.run(RefreshContext(maze_context(maze_batch).replay_buffer, pool, Sampler(MAZE_GOALS)))
+    with pytest.raises(ValueError, match="data must be one of"):
+        DiffusionTraining(loss, training.optimizer, data="pool")
+
+
 def test_diffusion_refresh_reads_the_initial_goals_only_with_a_start_weight(maze_batch):
     proposer = DiffusionGoalProposer(make_diffusion(), goal_low=LOW, goal_high=HIGH, n_desired_goals=2,
                                      start_weight=1.0)

@@ -9,10 +9,11 @@ refresh needs no search through storage.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey, unravel_key
 
 
@@ -170,6 +171,23 @@ class TrajectoryPool:
             raise RuntimeError("TrajectoryPool is empty: no episode has finished yet")
         episodes = list(self.episodes)[-last:] if last else self.episodes
         return torch.stack([ep[self._key(key)][-1] for ep in episodes])
+
+    def final_steps(self, keys: Sequence[NestedKey], last: int | None = None) -> TensorDict:
+        """The kept ``keys`` at the final step of each pooled (or the ``last`` few) episodes, ``[M]``.
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> pool = TrajectoryPool(capacity=2, extra_keys=("achieved_goal",))
+            >>> batch = TensorDict({"observation": torch.arange(4.0).unsqueeze(-1),
+            ...                     "achieved_goal": -torch.arange(4.0).unsqueeze(-1),
+            ...                     "next": {"done": torch.tensor([[False], [True], [False], [True]])}}, [4])
+            >>> pool.extend(batch)
+            >>> pool.final_steps(["observation", "achieved_goal"])["achieved_goal"].squeeze(-1)
+            tensor([-1., -3.])
+        """
+        steps = {key: self.final_states(last, key) for key in keys}
+        return TensorDict(steps, batch_size=[len(next(iter(steps.values())))])
 
     def _key(self, key: NestedKey | None) -> NestedKey:
         key = self.state_key if key is None else key

@@ -181,6 +181,17 @@ class DiffusionGoalLoss(LossModule):
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass
 
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        """The batch keys :meth:`forward` reads: the observation, the achieved goal (with
+        ``denoise_target="achieved"``) and the task goal (with ``xi_r > 0``)."""
+        keys = [self.tensor_keys.observation]
+        if self.denoise_target == "achieved":
+            keys.append(self.tensor_keys.achieved_goal)
+        if self.xi_r != 0:
+            keys.append(self.tensor_keys.task_goal)
+        return keys
+
     # ----------------------------------------------------------------- inputs
     def _get(self, tensordict: TensorDictBase, name: str) -> Tensor:
         return check_batch(self, name, get_required(self, tensordict, name))

@@ -481,7 +481,7 @@ def attach_diffusion_training(cfg: TrainConfig, teacher: GoalProposer, diffusion
     loss.set_keys(task_goal=CURRICULUM_AIM_GOALS[c.aim_goal])
     teacher.training_step = DiffusionTraining(loss, make_adam(diffusion.parameters(), c.diffusion_lr),
                                               iterations=c.iterations, batch_size=c.batch_size,
-                                              every_refreshes=c.train_every_refreshes)
+                                              every_refreshes=c.train_every_refreshes, data=c.diffusion_data)
 
 
 # ---------------------------------------------------------------------------- the run
@@ -550,7 +550,10 @@ def _curriculum_hook(cfg: TrainConfig, task: Task, teacher: GoalProposer, replay
                      agent_loss: LossModule, aim_loss: AIMLoss | None) -> CurriculumHook:
     """The teacher's hook: the trajectory pool, episode feedback and the refresh schedule."""
     c = cfg.curriculum
-    pool = TrajectoryPool(c.pool_trajectories, extra_keys=("achieved_goal",), min_displacement=c.pool_min_displacement,
+    # Eq. 11 on the pooled final steps reads the AIM term's goal there too
+    aim_goal = (CURRICULUM_AIM_GOALS[c.aim_goal],) if cfg.uses_diffusion and c.diffusion_data == "pool_final" else ()
+    pool = TrajectoryPool(c.pool_trajectories, extra_keys=("achieved_goal", *aim_goal),
+                          min_displacement=c.pool_min_displacement,
                           min_state_std=c.pool_min_state_std, repeat_to_capacity=c.pool_repeat_to_capacity)
     return CurriculumHook(teacher, replay_buffer, pool, task.desired_goals, initial_goal_sampler=task.initial_goal_sampler,
                           agent_loss=agent_loss, aim_potential=None if aim_loss is None else aim_loss.potential,

@@ -20,6 +20,7 @@ from typing import Any
 from torchrl.data.replay_buffers.her import HindsightStrategy
 
 from torchrl_dicurl.curriculum.selection import PICKS
+from torchrl_dicurl.curriculum.teachers.dicurl import DIFFUSION_DATA
 from torchrl_dicurl.curriculum.teachers.pool import POOL_ORDERS
 from torchrl_dicurl.data.her import REPLAY_PRIORITIES
 from torchrl_dicurl.envs.registration import FETCH_GOAL_AREAS
@@ -189,6 +190,8 @@ class CurriculumConfig:
         xi_d, xi_q, xi_r: Eq. 11's weights (mazes 1 / 10 / 1; Fetch 5 / 1 / 1).
         denoise_target: what Eq. 10's ``L_d`` denoises, the replay batch's ``"achieved"`` goals
             (the paper, ours) or the model's own ``"samples"`` (the authors' maze code).
+        diffusion_data: what Eq. 11's batches are drawn from, stored ``"replay"`` transitions
+            (ours) or the ``"pool_final"`` steps of the pooled episodes (the authors' Fetch code).
         diffusion_steps, denoiser_hidden_dim, diffusion_lr: the goal diffusion model.
         reverse_variance: Eq. 9's ``sigma_k^2``, ``"beta"`` (the paper) or ``"posterior"``
             (the authors' sampler).
@@ -231,6 +234,7 @@ class CurriculumConfig:
     xi_q: float = 10.0
     xi_r: float = 1.0
     denoise_target: str = "achieved"
+    diffusion_data: str = "replay"
     diffusion_steps: int = 10
     denoiser_hidden_dim: int = 256
     diffusion_lr: float = 3e-4
@@ -378,6 +382,7 @@ def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
         "curriculum.aim_term_scale": (cfg.curriculum.aim_term_scale, AIM_SCALES),
         "curriculum.aim_fit": (cfg.curriculum.aim_fit, AIM_FITS),
         "curriculum.denoise_target": (cfg.curriculum.denoise_target, DENOISE_TARGETS),
+        "curriculum.diffusion_data": (cfg.curriculum.diffusion_data, DIFFUSION_DATA),
         "curriculum.aim_reward_normalization": (cfg.curriculum.aim_reward_normalization, ("max", "mean")),
         "curriculum.aim_her_strategy": (cfg.curriculum.aim_her_strategy, tuple(s.value for s in HindsightStrategy)),
     }

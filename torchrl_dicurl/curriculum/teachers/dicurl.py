@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 from torch import Tensor, nn
 from torchrl.objectives import LossModule
 
@@ -24,7 +25,11 @@ from torchrl_dicurl.curriculum.selection import PICKS, CostFn, SelectionResult, 
 from torchrl_dicurl.curriculum.teachers.pool import Bound, PoolGoalProposer
 from torchrl_dicurl.objectives.common import optimizer_step, scalars
 
-__all__ = ["DiffusionGoalProposer", "DiffusionTraining", "FinalStateGoalProposer"]
+__all__ = ["DIFFUSION_DATA", "DiffusionGoalProposer", "DiffusionTraining", "FinalStateGoalProposer"]
+
+DIFFUSION_DATA = ("replay", "pool_final")
+"""What Eq. 11 trains on: transitions as stored in the replay buffer (ours), or the final steps
+of the pooled episodes (the authors' Fetch code)."""
 
 
 @dataclass
@@ -44,6 +49,10 @@ class DiffusionTraining:
         every_refreshes: train at every this-many-th refresh only (1: each). The authors'
             code selects goals (Eq. 12) at every reset and trains every 25 episodes: refresh
             every episode with ``every_refreshes=25``.
+        data: what each step's batch is drawn from (:data:`DIFFUSION_DATA`): ``"replay"``,
+            transitions as stored (no HER), or ``"pool_final"``, the final steps of the
+            pooled episodes, drawn with replacement (the authors' Fetch code: the pool then
+            keeps every key in ``loss.in_keys``).
     """
 
     loss: LossModule
@@ -51,14 +60,17 @@ class DiffusionTraining:
     iterations: int = 300
     batch_size: int = 700
     every_refreshes: int = 1
+    data: str = "replay"
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.batch_size <= 0 or self.every_refreshes <= 0:
             raise ValueError("need iterations >= 0, batch_size > 0 and every_refreshes > 0, got "
                              f"{self.iterations}, {self.batch_size} and {self.every_refreshes}")
+        if self.data not in DIFFUSION_DATA:
+            raise ValueError(f"data must be one of {DIFFUSION_DATA}, got {self.data!r}.")
 
     def run(self, ctx: RefreshContext) -> dict[str, float]:
-        """Trains on transitions as stored (no HER); returns the last step's scalars.
+        """``iterations`` steps on batches from ``data``; returns the last step's scalars.
 
         Skipped (``{}``) unless ``ctx.refreshes`` is a multiple of ``every_refreshes``: the
         hook checkpoints that count, so the schedule survives a resume.
@@ -67,8 +79,14 @@ class DiffusionTraining:
             return {}
         losses = None
         for _ in range(self.iterations):
-            losses = optimizer_step(self.loss, self.optimizer, ctx.sample_stored(self.batch_size))
+            losses = optimizer_step(self.loss, self.optimizer, self._batch(ctx))
         return {} if losses is None else scalars(losses, "curriculum")
+
+    def _batch(self, ctx: RefreshContext) -> TensorDictBase:
+        if self.data == "replay":
+            return ctx.sample_stored(self.batch_size)
+        device = next(self.loss.parameters()).device  # the pool lives on the CPU
+        return ctx.sample_final_steps(self.batch_size, self.loss.in_keys).to(device)
 
 
 class _DiffusionPoolProposer(PoolGoalProposer):
