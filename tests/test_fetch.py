@@ -26,7 +26,7 @@ from torchrl_dicurl.data import make_her_replay_buffer, trajectory_energy
 from torchrl_dicurl.trainers import build_run, compose_config, train
 from torchrl_dicurl.trainers.builders import make_ddpg_exploration, make_ddpg_loss, make_ddpg_networks, make_trainer
 from torchrl_dicurl.trainers.runner import resume_if_possible
-from torchrl_dicurl.trainers.hooks import EvaluationHook, NormalizerHook
+from torchrl_dicurl.trainers.hooks import AIMHook, EvaluationHook, NormalizerHook
 from torchrl_dicurl.transforms import CurriculumGoalTransform
 from torchrl_dicurl.transforms.curriculum import sparse_goal_reward
 
@@ -398,6 +398,30 @@ def test_diffusion_data_is_where_eq11_batches_come_from(fetch_config, monkeypatc
         assert (rows[:, None] == pooled_rows[None]).all(-1).any(-1).all()  # each a pooled final step
     with pytest.raises(ValueError, match="curriculum.diffusion_data"):
         fetch_config("method=dicurl", "curriculum.diffusion_data=pool")
+
+
+def test_the_authors_fetch_preset_reaches_every_part_it_switches(fetch_config, tmp_path):
+    """``preset=authors_fetch``: the authors' Fetch code's settings, each in the part it drives."""
+    run = build_run(fetch_config("method=dicurl", "preset=authors_fetch"))
+    hooks = run.trainer._modules
+    aim_hook = next(h for h in hooks.values() if isinstance(h, AIMHook))
+    got = (run.trainer.collector.init_random_frames, type(run.replay_buffer.sampler).__name__,
+           run.aim_loss.tensor_keys.goal, run.proposer.training_step.data,
+           "task_goal" in hooks["curriculum"].pool.keys, run.aim_loss.lambda_, run.aim_loss.smoothness_margin,
+           aim_hook.iterations)
+    assert got == (10000, "PrioritizedSampler", "task_goal", "pool_final", True, 10.0, 0.1, 1)
+    preset = compose_config("train_fetch", ["method=dicurl", "preset=authors_fetch"])  # the sizes tiny runs shrink
+    assert (preset.agent.buffer_capacity, preset.curriculum.aim_batch_size, preset.curriculum.aim_every_steps) == (
+        500000, 256, 2500)
+    plain = compose_config("train_fetch", ["method=dicurl"])
+    assert (plain.agent.init_random_steps, plain.agent.replay_priority, plain.curriculum.diffusion_data) == (
+        0, "uniform", "replay")  # the recipe itself is unchanged
+    cfg = fetch_config("method=dicurl", "preset=authors_fetch", "agent.init_random_steps=100", "total_steps=200",
+                       f"output_dir={tmp_path / 'trained'}")
+    train(cfg)  # the switches run together
+    for name in ("curriculum/loss_diffusion", "aim/loss_aim"):
+        values = _scalars(cfg.output_dir, name)
+        assert values and all(math.isfinite(v) for v in values), name
 
 
 def test_energy_replay_priorities_are_the_episodes_energies_and_survive_a_resume(fetch_config, tiny_config):

@@ -4,6 +4,7 @@ defaults:
   - agent: ddpg_her
   - curriculum: fetch
   - env: FetchPush
+  - preset: null  # preset=authors_fetch: the authors' Fetch code's settings
   - _self_
 
 method: ddpg_her
