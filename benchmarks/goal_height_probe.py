@@ -1,0 +1,125 @@
+"""Why does a Fetch curriculum stay on the table? Eq. 11's steering terms against a goal's height.
+
+Eq. 11 trains DiCuRL's denoiser with three terms: ``xi_d L_d`` pulls its goals towards the
+stored achieved goals, and ``- xi_q Q(s, g_0) - xi_r r(g_0, g_d)`` pushes them where the agent's
+critic and the AIM reward are high. On FetchPickAndPlace a goal more than the success radius
+above the table asks the agent to lift the object (issue #21). This script loads a run's newest
+checkpoint (from a copy: the run itself is not touched and may still be going) and reports, on
+the stored transitions whose task goal is lifted:
+
+* for goals at the task goal's x, y and heights from the table up, the critic's
+  ``Q(s, g, pi(s, g))``, the AIM term ``r(g, g_d)`` and their weighted sum ``xi_q Q + xi_r r``
+  (what the two steering terms maximise): the height where the sum peaks is where they push;
+* the share above the bar of the newest stored achieved goals (the targets ``L_d`` denoises
+  towards, and the goals HER relabels with: how often the object is in the air at all), and of
+  the diffusion model's own goals for the lifted-goal states.
+
+    python benchmarks/goal_height_probe.py runs/FetchPickAndPlace/dicurl/seed0 --heights 0,0.05,0.1,0.2,0.3,0.45
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import torch
+
+from torchrl_dicurl.trainers import TrainConfig, build_run
+from torchrl_dicurl.trainers.runner import resume_if_possible
+from curriculum_lift import table_and_radius  # benchmarks/ holds scripts, not a package
+
+LOGGER = logging.getLogger(__name__)
+
+
+def load_copy(run_dir: Path, scratch: Path):
+    """The run of ``run_dir`` built from its ``run.json`` and resumed from a copy of its newest checkpoint."""
+    config = json.loads((run_dir / "run.json").read_text())["config"]
+    checkpoints = sorted((run_dir / "checkpoints").glob("checkpoint-*"))
+    if not checkpoints:
+        raise FileNotFoundError(f"{run_dir} has no checkpoint to probe")
+    shutil.copy(run_dir / "run.json", scratch / "run.json")
+    shutil.copytree(checkpoints[-1], scratch / "checkpoints" / checkpoints[-1].name)
+    run = build_run(TrainConfig(**{**config, "output_dir": str(scratch), "progress_bar": False}))
+    if not resume_if_possible(run):
+        raise RuntimeError(f"{checkpoints[-1]} did not load")
+    return run
+
+
+@torch.no_grad()
+def probe(run, heights: Sequence[float], table_z: float, above: float, max_rows: int = 4096) -> dict:
+    """Eq. 11's steering terms by goal height on the stored transitions with a lifted task goal.
+
+    Args:
+        run: a resumed DiCuRL Fetch run.
+        heights: goal heights above the table, in metres.
+        table_z: the table surface's z; above: the bar (the success radius).
+        max_rows: the newest stored transitions read at most.
+
+    Returns:
+        ``env_steps``, ``recent`` (transitions read) and ``rows`` (those with a lifted task
+        goal), ``by_height`` (one dict per height: ``height``, ``q``, ``aim``, ``steering``),
+        ``stored_share_high`` (of the recent achieved goals) and ``diffusion_share_high``.
+    """
+    loss = run.proposer.training_step.loss
+    size = len(run.replay_buffer)
+    recent = run.replay_buffer.storage[max(0, size - max_rows):size]
+    lifted = recent[recent[loss.tensor_keys.task_goal][:, 2] > table_z + above]
+    if not len(lifted):
+        raise ValueError("no stored transition has a lifted task goal")
+    state, task_goal = lifted[loss.tensor_keys.observation], lifted[loss.tensor_keys.task_goal]
+    by_height = []
+    for height in heights:
+        goal = task_goal.clone()
+        goal[:, 2] = table_z + height
+        q = loss.q_value(lifted, state, goal).mean().item()
+        aim = loss.aim_loss.reward(goal, task_goal, scale=loss.aim_scale).mean().item()
+        by_height.append({"height": height, "q": q, "aim": aim, "steering": loss.xi_q * q + loss.xi_r * aim})
+    generated = run.diffusion.sample(state, keep_graph=False)
+    return {
+        "env_steps": run.trainer.collected_frames, "recent": len(recent), "rows": len(lifted), "by_height": by_height,
+        "stored_share_high": (recent[loss.tensor_keys.achieved_goal][:, 2] > table_z + above).float().mean().item(),
+        "diffusion_share_high": (generated[:, 2] > table_z + above).float().mean().item(),
+    }
+
+
+def markdown(name: str, result: dict, above: float) -> str:
+    """One run's probe as a markdown table and two lines."""
+    bar = f"{100 * above:.0f} cm"
+    lines = [f"{name}, {result['env_steps']} env steps, {result['rows']} stored transitions with a task goal "
+             f"more than {bar} up:", "",
+             "| goal height (cm) | Q | AIM term | xi_q Q + xi_r r |", "|---:|---:|---:|---:|"]
+    lines += [f"| {100 * r['height']:.0f} | {r['q']:.3f} | {r['aim']:.3f} | {r['steering']:.3f} |"
+              for r in result["by_height"]]
+    lines += ["", f"- the newest {result['recent']} stored achieved goals (L_d's targets, HER's goals) more than {bar} "
+              f"up: {result['stored_share_high']:.4f}",
+              f"- the diffusion model's goals for the same states more than {bar} up: "
+              f"{result['diffusion_share_high']:.3f}"]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> str:
+    """Probes the run named in ``argv``; logs (and returns) the table."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--heights", default="0,0.05,0.1,0.15,0.2,0.3,0.45", help="metres above the table")
+    parser.add_argument("--max-rows", type=int, default=4096, help="newest stored transitions read")
+    args = parser.parse_args(argv)
+    heights = [float(h) for h in args.heights.split(",")]
+    config = json.loads((args.run_dir / "run.json").read_text())["config"]
+    if not config["env"]["name"].startswith("Fetch") or config["method"] not in ("dicurl", "dicurl_st"):
+        parser.error(f"{args.run_dir} is not a DiCuRL Fetch run")
+    table_z, above = table_and_radius(config["env"]["name"])
+    with tempfile.TemporaryDirectory() as scratch:
+        run = load_copy(args.run_dir, Path(scratch))
+        text = markdown(args.run_dir.parent.name, probe(run, heights, table_z, above, args.max_rows), above)
+    LOGGER.info("%s", text)
+    return text
+
+
+if __name__ == "__main__":
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    main()
