@@ -29,6 +29,7 @@ from pathlib import Path
 import torch
 
 from torchrl_dicurl.trainers import TrainConfig, build_run
+from torchrl_dicurl.trainers.run_dir import VerifiedCheckpointRotation
 from torchrl_dicurl.trainers.runner import resume_if_possible
 from curriculum_lift import table_and_radius  # benchmarks/ holds scripts, not a package
 
@@ -36,17 +37,24 @@ LOGGER = logging.getLogger(__name__)
 
 
 def load_copy(run_dir: Path, scratch: Path):
-    """The run of ``run_dir`` built from its ``run.json`` and resumed from a copy of its newest checkpoint."""
+    """The run of ``run_dir`` built from its ``run.json`` and resumed from a copy of its newest whole checkpoint."""
     config = json.loads((run_dir / "run.json").read_text())["config"]
-    checkpoints = sorted((run_dir / "checkpoints").glob("checkpoint-*"))
-    if not checkpoints:
-        raise FileNotFoundError(f"{run_dir} has no checkpoint to probe")
+    latest = VerifiedCheckpointRotation(run_dir / "checkpoints").latest_verified()  # a damaged newest: the one before
+    if latest is None:
+        raise FileNotFoundError(f"{run_dir} has no whole checkpoint to probe")
     shutil.copy(run_dir / "run.json", scratch / "run.json")
-    shutil.copytree(checkpoints[-1], scratch / "checkpoints" / checkpoints[-1].name)
+    shutil.copytree(latest, scratch / "checkpoints" / latest.name)
     run = build_run(TrainConfig(**{**config, "output_dir": str(scratch), "progress_bar": False}))
     if not resume_if_possible(run):
-        raise RuntimeError(f"{checkpoints[-1]} did not load")
+        raise RuntimeError(f"{latest} did not load")
     return run
+
+
+def newest(replay_buffer, n: int):
+    """The ``n`` newest stored transitions (or all), also once the ring buffer has wrapped round."""
+    count = min(n, len(replay_buffer))
+    end = replay_buffer.write_count  # checkpointed with the writer
+    return replay_buffer.storage[torch.arange(end - count, end) % replay_buffer.storage.max_size]
 
 
 @torch.no_grad()
@@ -65,18 +73,19 @@ def probe(run, heights: Sequence[float], table_z: float, above: float, max_rows:
         ``stored_share_high`` (of the recent achieved goals) and ``diffusion_share_high``.
     """
     loss = run.proposer.training_step.loss
-    size = len(run.replay_buffer)
-    recent = run.replay_buffer.storage[max(0, size - max_rows):size]
-    lifted = recent[recent[loss.tensor_keys.task_goal][:, 2] > table_z + above]
+    recent = newest(run.replay_buffer, max_rows)
+    lifted = recent[recent["task_goal"][:, 2] > table_z + above]  # the env's own goal
     if not len(lifted):
         raise ValueError("no stored transition has a lifted task goal")
-    state, task_goal = lifted[loss.tensor_keys.observation], lifted[loss.tensor_keys.task_goal]
+    # the AIM term scores against the goal the loss reads (the task goal with curriculum.aim_goal=task)
+    state, aim_goal = lifted[loss.tensor_keys.observation], lifted[loss.tensor_keys.task_goal]
+    task_goal = lifted["task_goal"]
     by_height = []
     for height in heights:
         goal = task_goal.clone()
         goal[:, 2] = table_z + height
         q = loss.q_value(lifted, state, goal).mean().item()
-        aim = loss.aim_loss.reward(goal, task_goal, scale=loss.aim_scale).mean().item()
+        aim = loss.aim_loss.reward(goal, aim_goal, scale=loss.aim_scale).mean().item()
         by_height.append({"height": height, "q": q, "aim": aim, "steering": loss.xi_q * q + loss.xi_r * aim})
     generated = run.diffusion.sample(state, keep_graph=False)
     return {

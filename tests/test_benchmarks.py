@@ -546,6 +546,13 @@ def test_goal_height_probe_reads_a_copy_of_the_newest_checkpoint(tmp_path):
     with pytest.raises(ValueError, match="no stored transition has a lifted task goal"):
         ghp.probe(run, [0.0], table_z=float(task_z.max()) + 1.0, above=0.05)
 
+    from tensordict import TensorDict
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    ring = ReplayBuffer(storage=LazyTensorStorage(5))
+    ring.extend(TensorDict({"x": torch.arange(8)}, [8]))  # wrapped round: slots hold 5, 6, 7, 3, 4
+    assert ghp.newest(ring, 3)["x"].tolist() == [5, 6, 7] and ghp.newest(ring, 9)["x"].tolist() == [3, 4, 5, 6, 7]
+
 
 def test_gpu_check_trains_and_finds_a_tensor_off_the_device(tmp_path):
     """The device check passes a run whose parts are all on the device and names one that is not."""

@@ -22,7 +22,7 @@ from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env
 from torchrl_dicurl.envs.fetch import GOAL_CENTRE, GOAL_HALF_WIDTH, LIFT_HEIGHT, OBJECT_X_RANGE, OBJECT_Y_OFFSET
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
-from torchrl_dicurl.data import make_her_replay_buffer, trajectory_energy
+from torchrl_dicurl.data import TrajectoryPool, make_her_replay_buffer, trajectory_energy
 from torchrl_dicurl.trainers import build_run, compose_config, train
 from torchrl_dicurl.trainers.builders import make_ddpg_exploration, make_ddpg_loss, make_ddpg_networks, make_trainer
 from torchrl_dicurl.trainers.runner import resume_if_possible
@@ -371,31 +371,40 @@ def test_aim_train_goal_is_the_goal_eq4_fits_the_potential_towards(fetch_config,
 
 @pytest.mark.parametrize("data", ["replay", "pool_final"])
 def test_diffusion_data_is_where_eq11_batches_come_from(fetch_config, monkeypatch, data):
-    """``pool_final``: the authors' Fetch code trains the denoiser on the pooled episodes' final
-    steps (state, achieved goal and the AIM term's task goal together), not on replay."""
-    final_steps = []
-    sample = RefreshContext.sample_final_steps
+    """``pool_final``: the authors' Fetch code trains the denoiser where the pooled episodes ended
+    (the state after the last action, its achieved goal and the AIM term's task goal), not on replay."""
+    calls = {"replay": 0, "pool": 0}
+    sample_stored, final_steps = RefreshContext.sample_stored, TrajectoryPool.final_steps
 
-    def recording(ctx, batch_size, keys):
-        batch = sample(ctx, batch_size, keys)
-        final_steps.append((batch, ctx.pool.final_steps(keys)))
-        return batch
+    def count(name, method):
+        def counted(*args, **kwargs):
+            calls[name] += 1
+            return method(*args, **kwargs)
+        return counted
 
-    monkeypatch.setattr(RefreshContext, "sample_final_steps", recording)
+    monkeypatch.setattr(RefreshContext, "sample_stored", count("replay", sample_stored))
+    monkeypatch.setattr(TrajectoryPool, "final_steps", count("pool", final_steps))
     run = build_run(fetch_config("method=dicurl", f"curriculum.diffusion_data={data}", "total_steps=200"))
+    batches = []
+    loss = run.proposer.training_step.loss
+    monkeypatch.setattr(loss, "forward", lambda td, forward=loss.forward: batches.append(td) or forward(td))
     run.trainer.train()
     refreshes = run.trainer._modules["curriculum"].updates
-    assert refreshes >= 1
+    iterations = run.proposer.training_step.iterations
+    assert refreshes >= 1 and len(batches) == refreshes * iterations
     if data == "replay":
-        assert not final_steps
+        assert calls == {"replay": refreshes * iterations, "pool": 0}
         return
-    assert len(final_steps) == refreshes * run.proposer.training_step.iterations
-    for batch, pooled in final_steps:
-        assert set(batch.keys()) == {"observation", "achieved_goal", "task_goal"}
-        assert batch.batch_size == (64,)
-        rows = torch.cat([batch[k] for k in ("observation", "achieved_goal", "task_goal")], -1)
-        pooled_rows = torch.cat([pooled[k] for k in ("observation", "achieved_goal", "task_goal")], -1)
-        assert (rows[:, None] == pooled_rows[None]).all(-1).any(-1).all()  # each a pooled final step
+    assert calls == {"replay": 0, "pool": refreshes}  # the final steps are gathered once per refresh
+    stored = run.replay_buffer.storage[:len(run.replay_buffer)]
+    ends = stored[stored["next", "done"].squeeze(-1)]  # every episode is pooled here (no displacement filter)
+    keys = ("observation", "achieved_goal", "task_goal")
+    expected = torch.cat([ends["next", k] for k in keys], -1)
+    assert not torch.equal(ends["next", "observation"], ends["observation"])
+    for batch in batches:
+        assert set(batch.keys()) == set(keys) and batch.batch_size == (64,)
+        rows = torch.cat([batch[k] for k in keys], -1)
+        assert (rows[:, None] == expected[None]).all(-1).any(-1).all()  # each where a stored episode ended
     with pytest.raises(ValueError, match="curriculum.diffusion_data"):
         fetch_config("method=dicurl", "curriculum.diffusion_data=pool")
 
@@ -407,7 +416,7 @@ def test_the_authors_fetch_preset_reaches_every_part_it_switches(fetch_config, t
     aim_hook = next(h for h in hooks.values() if isinstance(h, AIMHook))
     got = (run.trainer.collector.init_random_frames, type(run.replay_buffer.sampler).__name__,
            run.aim_loss.tensor_keys.goal, run.proposer.training_step.data,
-           "task_goal" in hooks["curriculum"].pool.keys, run.aim_loss.lambda_, run.aim_loss.smoothness_margin,
+           ("next", "task_goal") in hooks["curriculum"].pool.keys, run.aim_loss.lambda_, run.aim_loss.smoothness_margin,
            aim_hook.iterations)
     assert got == (10000, "PrioritizedSampler", "task_goal", "pool_final", True, 10.0, 0.1, 1)
     preset = compose_config("train_fetch", ["method=dicurl", "preset=authors_fetch"])  # the sizes tiny runs shrink

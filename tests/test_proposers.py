@@ -300,9 +300,14 @@ def test_diffusion_training_on_the_pooled_final_steps_reads_the_loss_in_keys(maz
     training = DiffusionTraining(loss, torch.optim.Adam(diffusion.parameters(), lr=1e-3), 1, 8, data="pool_final")
     with pytest.raises(KeyError, match="pass it in extra_keys"):  # the pool keeps only observations
         training.run(maze_context(maze_batch))
-    pool = TrajectoryPool(10, extra_keys=("achieved_goal", "task_goal"))
+    pool = TrajectoryPool(10, extra_keys=[("next", key) for key in loss.in_keys])
     pool.extend(maze_batch)
     assert training.run(RefreshContext(maze_context(maze_batch).replay_buffer, pool, Sampler(MAZE_GOALS)))
+    saved = pool.state_dict()
+    with pytest.raises(KeyError, match="curriculum.diffusion_data"):  # a pool saved without the final steps
+        TrajectoryPool(10, extra_keys=[("next", key) for key in loss.in_keys]).load_state_dict(
+            maze_context(maze_batch).pool.state_dict())
+    TrajectoryPool(10, extra_keys=[("next", key) for key in loss.in_keys]).load_state_dict(saved)
     with pytest.raises(ValueError, match="data must be one of"):
         DiffusionTraining(loss, training.optimizer, data="pool")
 

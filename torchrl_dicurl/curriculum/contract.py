@@ -22,13 +22,11 @@ about which teacher they drive.
 from __future__ import annotations
 
 import abc
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.utils import NestedKey
 from torch import Tensor, nn
 from torchrl.data import ReplayBuffer
 from torchrl.objectives import LossModule
@@ -75,14 +73,6 @@ class RefreshContext:
     def sample_stored(self, batch_size: int):
         """Transitions as stored: no HER relabelling, no reward transform (Eq. 10's data)."""
         return sample_stored(self.replay_buffer, batch_size)
-
-    def sample_final_steps(self, batch_size: int, keys: Sequence[NestedKey]) -> TensorDictBase:
-        """``batch_size`` final steps of the pooled episodes, drawn uniformly with replacement.
-
-        The authors' Fetch code trains Eq. 11 on these (``DiffusionTraining(data="pool_final")``).
-        """
-        final = self.pool.final_steps(keys)
-        return final[torch.randint(len(final), (batch_size,))]
 
     def desired_goals(self, n: int) -> Tensor:
         """``(n, d)`` float32 desired goals."""

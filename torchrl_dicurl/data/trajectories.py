@@ -166,27 +166,33 @@ class TrajectoryPool:
         return padded
 
     def final_states(self, last: int | None = None, key: NestedKey | None = None) -> torch.Tensor:
-        """Final states ``s_T`` of the pooled (or the ``last`` few) episodes, ``(M, state_dim)``."""
+        """The last stored states of the pooled (or the ``last`` few) episodes, ``(M, state_dim)``.
+
+        That is the state before each episode's last action (``s_T`` after it is in
+        :meth:`final_steps`); the ``s_T`` strategy of Supp. B reads this one.
+        """
         if not self.episodes:
             raise RuntimeError("TrajectoryPool is empty: no episode has finished yet")
         episodes = list(self.episodes)[-last:] if last else self.episodes
         return torch.stack([ep[self._key(key)][-1] for ep in episodes])
 
     def final_steps(self, keys: Sequence[NestedKey], last: int | None = None) -> TensorDict:
-        """The kept ``keys`` at the final step of each pooled (or the ``last`` few) episodes, ``[M]``.
+        """Where each pooled (or the ``last`` few) episodes ended, ``[M]``: for each of ``keys``
+        its ``("next", key)`` at the last step (the state ``s_T`` after the last action, its
+        achieved goal, its goal), stored under ``key``. The pool must keep those ``("next", key)``.
 
         Examples:
             >>> import torch
             >>> from tensordict import TensorDict
-            >>> pool = TrajectoryPool(capacity=2, extra_keys=("achieved_goal",))
-            >>> batch = TensorDict({"observation": torch.arange(4.0).unsqueeze(-1),
-            ...                     "achieved_goal": -torch.arange(4.0).unsqueeze(-1),
-            ...                     "next": {"done": torch.tensor([[False], [True], [False], [True]])}}, [4])
+            >>> pool = TrajectoryPool(capacity=2, extra_keys=(("next", "achieved_goal"),))
+            >>> batch = TensorDict({"observation": torch.zeros(4, 1),
+            ...                     "next": {"achieved_goal": -torch.arange(4.0).unsqueeze(-1),
+            ...                              "done": torch.tensor([[False], [True], [False], [True]])}}, [4])
             >>> pool.extend(batch)
-            >>> pool.final_steps(["observation", "achieved_goal"])["achieved_goal"].squeeze(-1)
+            >>> pool.final_steps(["achieved_goal"])["achieved_goal"].squeeze(-1)
             tensor([-1., -3.])
         """
-        steps = {key: self.final_states(last, key) for key in keys}
+        steps = {key: self.final_states(last, unravel_key(("next", key))) for key in keys}
         return TensorDict(steps, batch_size=[len(next(iter(steps.values())))])
 
     def _key(self, key: NestedKey | None) -> NestedKey:
@@ -210,6 +216,17 @@ class TrajectoryPool:
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        """Restores :meth:`state_dict`'s episodes; they must hold every key this pool keeps.
+
+        Raises:
+            KeyError: the saved episodes lack a key this pool keeps (the run's settings changed).
+        """
+        saved = [*state_dict["episodes"], *state_dict["open"].values()]
+        missing = {key for episode in saved for key in self.keys if key not in episode}
+        if missing:
+            raise KeyError(f"the saved trajectory pool lacks {sorted(map(str, missing))}, which this pool keeps: "
+                           "the run's settings changed since it was saved (e.g. curriculum.diffusion_data); "
+                           "resume it with its own settings")
         self.episodes = deque(state_dict["episodes"], maxlen=self.capacity)
         self.episodes_finished = int(state_dict["episodes_finished"])
         self._open = {int(env): [pieces] for env, pieces in state_dict["open"].items()}

@@ -6,7 +6,7 @@
 # Eq. 11 runs 540 iterations over the whole pool per refresh (ours 50 batches of 256: at 300 x 700
 # a refresh took 61 % of a PickAndPlace run's time), and they test on 100 episodes per cycle.
 agent:
-  init_random_steps: 10000     # random warm-up steps
+  init_random_steps: 10000     # random warm-up steps (theirs also train nothing during them)
   replay_priority: energy      # HGG's energy-prioritised replay
   buffer_capacity: 500000      # 10,000 episodes of 50 steps
 curriculum:

@@ -12,6 +12,7 @@ samples it without a graph (Eq. 7) and refills the pool:
 """
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,9 +51,10 @@ class DiffusionTraining:
             code selects goals (Eq. 12) at every reset and trains every 25 episodes: refresh
             every episode with ``every_refreshes=25``.
         data: what each step's batch is drawn from (:data:`DIFFUSION_DATA`): ``"replay"``,
-            transitions as stored (no HER), or ``"pool_final"``, the final steps of the
-            pooled episodes, drawn with replacement (the authors' Fetch code: the pool then
-            keeps every key in ``loss.in_keys``).
+            transitions as stored (no HER), or ``"pool_final"``, where the pooled episodes
+            ended (:meth:`~torchrl_dicurl.data.TrajectoryPool.final_steps`), drawn with
+            replacement (the authors' Fetch code). The pool must then keep ``("next", key)``
+            for each key of ``loss.in_keys``; :func:`~torchrl_dicurl.trainers.build_run`'s does.
     """
 
     loss: LossModule
@@ -78,15 +80,19 @@ class DiffusionTraining:
         if ctx.refreshes % self.every_refreshes:
             return {}
         losses = None
-        for _ in range(self.iterations):
-            losses = optimizer_step(self.loss, self.optimizer, self._batch(ctx))
+        for batch in self._batches(ctx):
+            losses = optimizer_step(self.loss, self.optimizer, batch)
         return {} if losses is None else scalars(losses, "curriculum")
 
-    def _batch(self, ctx: RefreshContext) -> TensorDictBase:
+    def _batches(self, ctx: RefreshContext) -> Iterator[TensorDictBase]:
         if self.data == "replay":
-            return ctx.sample_stored(self.batch_size)
+            for _ in range(self.iterations):
+                yield ctx.sample_stored(self.batch_size)
+            return
         device = next(self.loss.parameters()).device  # the pool lives on the CPU
-        return ctx.sample_final_steps(self.batch_size, self.loss.in_keys).to(device)
+        final = ctx.pool.final_steps(self.loss.in_keys).to(device)  # the pool changes between refreshes only
+        for _ in range(self.iterations):
+            yield final[torch.randint(len(final), (self.batch_size,), device=device)]
 
 
 class _DiffusionPoolProposer(PoolGoalProposer):
