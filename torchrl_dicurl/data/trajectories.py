@@ -177,9 +177,11 @@ class TrajectoryPool:
         return torch.stack([ep[self._key(key)][-1] for ep in episodes])
 
     def final_steps(self, keys: Sequence[NestedKey], last: int | None = None) -> TensorDict:
-        """Where each pooled (or the ``last`` few) episodes ended, ``[M]``: for each of ``keys``
-        its ``("next", key)`` at the last step (the state ``s_T`` after the last action, its
-        achieved goal, its goal), stored under ``key``. The pool must keep those ``("next", key)``.
+        """Where each pooled (or the ``last`` few) episodes ended, ``[M]``.
+
+        For each of ``keys``, its ``("next", key)`` at the episode's last step (the state ``s_T``
+        after the last action, its achieved goal, its goal), stored under ``key``. The pool must
+        keep those ``("next", key)``.
 
         Examples:
             >>> import torch
