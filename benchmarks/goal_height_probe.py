@@ -4,8 +4,9 @@ Eq. 11 trains DiCuRL's denoiser with three terms: ``xi_d L_d`` pulls its goals t
 stored achieved goals, and ``- xi_q Q(s, g_0) - xi_r r(g_0, g_d)`` pushes them where the agent's
 critic and the AIM reward are high. On FetchPickAndPlace a goal more than the success radius
 above the table asks the agent to lift the object (issue #21). This script loads a run's newest
-checkpoint (from a copy: the run itself is not touched and may still be going) and reports, on
-the stored transitions whose task goal is lifted:
+whole checkpoint (:func:`~torchrl_dicurl.viz.runs.load_run`: built in a scratch folder, so the
+run itself is not touched and may still be going) and reports, on the stored transitions whose
+task goal is lifted:
 
 * for goals at the task goal's x, y and heights from the table up, the critic's
   ``Q(s, g, pi(s, g))``, the AIM term ``r(g, g_d)`` and their weighted sum ``xi_q Q + xi_r r``
@@ -19,35 +20,16 @@ the stored transitions whose task goal is lifted:
 from __future__ import annotations
 
 import argparse
-import json
 import logging
-import shutil
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import torch
 
-from torchrl_dicurl.trainers import TrainConfig, build_run
-from torchrl_dicurl.trainers.run_dir import VerifiedCheckpointRotation
-from torchrl_dicurl.trainers.runner import resume_if_possible
+from torchrl_dicurl.viz.runs import load_run, load_summary
 from curriculum_lift import table_and_radius  # benchmarks/ holds scripts, not a package
 
 LOGGER = logging.getLogger(__name__)
-
-
-def load_copy(run_dir: Path, scratch: Path):
-    """The run of ``run_dir`` built from its ``run.json`` and resumed from a copy of its newest whole checkpoint."""
-    config = json.loads((run_dir / "run.json").read_text())["config"]
-    latest = VerifiedCheckpointRotation(run_dir / "checkpoints").latest_verified()  # a damaged newest: the one before
-    if latest is None:
-        raise FileNotFoundError(f"{run_dir} has no whole checkpoint to probe")
-    shutil.copy(run_dir / "run.json", scratch / "run.json")
-    shutil.copytree(latest, scratch / "checkpoints" / latest.name)
-    run = build_run(TrainConfig(**{**config, "output_dir": str(scratch), "progress_bar": False}))
-    if not resume_if_possible(run):
-        raise RuntimeError(f"{latest} did not load")
-    return run
 
 
 def newest(replay_buffer, n: int):
@@ -118,12 +100,11 @@ def main(argv: Sequence[str] | None = None) -> str:
     parser.add_argument("--max-rows", type=int, default=4096, help="newest stored transitions read")
     args = parser.parse_args(argv)
     heights = [float(h) for h in args.heights.split(",")]
-    config = json.loads((args.run_dir / "run.json").read_text())["config"]
-    if not config["env"]["name"].startswith("Fetch") or config["method"] not in ("dicurl", "dicurl_st"):
+    summary = load_summary(args.run_dir)
+    if not summary["env"].startswith("Fetch") or summary["method"] not in ("dicurl", "dicurl_st"):
         parser.error(f"{args.run_dir} is not a DiCuRL Fetch run")
-    table_z, above = table_and_radius(config["env"]["name"])
-    with tempfile.TemporaryDirectory() as scratch:
-        run = load_copy(args.run_dir, Path(scratch))
+    table_z, above = table_and_radius(summary["env"])
+    with load_run(args.run_dir) as run:
         text = markdown(args.run_dir.parent.name, probe(run, heights, table_z, above, args.max_rows), above)
     LOGGER.info("%s", text)
     return text

@@ -518,12 +518,13 @@ def test_curriculum_lift_counts_goals_above_the_table_per_window_of_a_running_ru
         cl.main([str(run), "--window", "0"])
 
 
-def test_goal_height_probe_reads_a_copy_of_the_newest_checkpoint(tmp_path):
+def test_goal_height_probe_reads_the_newest_checkpoint_without_touching_the_run(tmp_path):
     """Eq. 11's steering terms by goal height, on the stored transitions whose task goal is lifted."""
     import goal_height_probe as ghp
 
     from tests.conftest import TINY_FETCH
     from torchrl_dicurl.trainers import compose_config, train
+    from torchrl_dicurl.viz.runs import load_run
 
     run_dir = tmp_path / "FetchPickAndPlace" / "dicurl" / "seed0"
     train(compose_config("train_fetch", [*TINY_FETCH, "env=FetchPickAndPlace", "method=dicurl", "total_steps=200",
@@ -534,17 +535,18 @@ def test_goal_height_probe_reads_a_copy_of_the_newest_checkpoint(tmp_path):
     rows = [line for line in text.splitlines() if line.startswith("| ") and line[2].isdigit()]
     assert [row.split("|")[1].strip() for row in rows] == ["0", "20", "45"]
 
-    run = ghp.load_copy(run_dir, tmp_path)
-    stored = run.replay_buffer.storage[:len(run.replay_buffer)]
-    task_z, achieved_z = stored["task_goal"][:, 2], stored["achieved_goal"][:, 2]
-    below_all = ghp.probe(run, [0.0], table_z=float(achieved_z.min()) - 1.0, above=0.05)
-    assert below_all["stored_share_high"] == 1.0 and below_all["rows"] == len(stored)
-    bar = float(task_z.median())  # about half the task goals above it
-    half = ghp.probe(run, [0.0, 0.1], table_z=bar - 0.05, above=0.05)
-    assert half["rows"] == int((task_z > bar).sum()) and half["stored_share_high"] == float((achieved_z > bar).float().mean())
-    assert [r["height"] for r in half["by_height"]] == [0.0, 0.1]
-    with pytest.raises(ValueError, match="no stored transition has a lifted task goal"):
-        ghp.probe(run, [0.0], table_z=float(task_z.max()) + 1.0, above=0.05)
+    with load_run(run_dir) as run:
+        stored = run.replay_buffer.storage[:len(run.replay_buffer)]
+        task_z, achieved_z = stored["task_goal"][:, 2], stored["achieved_goal"][:, 2]
+        below_all = ghp.probe(run, [0.0], table_z=float(achieved_z.min()) - 1.0, above=0.05)
+        assert below_all["stored_share_high"] == 1.0 and below_all["rows"] == len(stored) == 200
+        bar = float(task_z.median())  # about half the task goals above it
+        half = ghp.probe(run, [0.0, 0.1], table_z=bar - 0.05, above=0.05)
+        assert half["rows"] == int((task_z > bar).sum())
+        assert half["stored_share_high"] == float((achieved_z > bar).float().mean())
+        assert [r["height"] for r in half["by_height"]] == [0.0, 0.1]
+        with pytest.raises(ValueError, match="no stored transition has a lifted task goal"):
+            ghp.probe(run, [0.0], table_z=float(task_z.max()) + 1.0, above=0.05)
 
     from tensordict import TensorDict
     from torchrl.data import LazyTensorStorage, ReplayBuffer
