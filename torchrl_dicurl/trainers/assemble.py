@@ -550,9 +550,11 @@ def _curriculum_hook(cfg: TrainConfig, task: Task, teacher: GoalProposer, replay
                      agent_loss: LossModule, aim_loss: AIMLoss | None) -> CurriculumHook:
     """The teacher's hook: the trajectory pool, episode feedback and the refresh schedule."""
     c = cfg.curriculum
-    # Eq. 11 on where the pooled episodes ended: the state after the last action, its achieved goal, its goal
-    final = ("observation", "achieved_goal", CURRICULUM_AIM_GOALS[c.aim_goal])
-    ends = tuple(("next", key) for key in final) if cfg.uses_diffusion and c.diffusion_data == "pool_final" else ()
+    # Eq. 11 on where the pooled episodes ended: keep ("next", key) of each key its loss reads
+    # (attach_diffusion_training has given the teacher its training step by now)
+    training = getattr(teacher, "training_step", None)
+    pool_final = training is not None and training.data == "pool_final"
+    ends = tuple(("next", key) for key in training.loss.in_keys) if pool_final else ()
     pool = TrajectoryPool(c.pool_trajectories, extra_keys=("achieved_goal", *ends),
                           min_displacement=c.pool_min_displacement,
                           min_state_std=c.pool_min_state_std, repeat_to_capacity=c.pool_repeat_to_capacity)
