@@ -37,17 +37,22 @@ RESULTS = Path(__file__).resolve().parent / "results"
 U_GRID = "pointumaze_grid_cpu/runs"
 U_TEACHERS = "pointumaze_teachers_cpu/runs"
 N_TEACHERS = "pointnmaze_teachers_cpu/runs"
-N_DICURL = "pointnmaze_q_term_cpu/dicurl/runs"  # on the teachers' harness
+# DiCuRL's three PointNMaze seeds on the teachers' harness: seeds 0-1, then seed 2 in a later folder
+N_DICURL = ("pointnmaze_q_term_cpu/dicurl/runs", "pointnmaze_harness_cpu/runs/dicurl")
 TEACHER_LABELS = {"outpace": "OUTPACE", "gradient": "GRADIENT", "currot": "CURROT", "alp_gmm": "ALP-GMM",
                   "goal_gan": "GoalGAN", "vds": "VDS", "plr": "PLR", "acl": "ACL", "uniform": "uniform"}
 
 
 @dataclass(frozen=True)
 class CurvePanel:
-    """Success curves: label -> a folder (relative to the results) holding one run folder per seed."""
+    """Success curves: label -> the folders (relative to the results) holding one run folder per seed.
+
+    A label's seeds may lie in more than one results folder (runs committed in different
+    sessions): give a tuple of folders and its curve is drawn over all their runs.
+    """
 
     title: str
-    groups: dict[str, str]
+    groups: dict[str, str | tuple[str, ...]]
 
 
 @dataclass(frozen=True)
@@ -112,9 +117,10 @@ FIGURES = [
 ]
 
 
-def run_dirs(results: Path, folder: str) -> list[Path]:
-    """The run folders (one per seed) under ``results / folder``; none if it is not committed."""
-    return sorted(p.parent for p in (results / folder).glob("*/metrics.csv"))
+def run_dirs(results: Path, folders: str | tuple[str, ...]) -> list[Path]:
+    """The run folders (one per seed) under ``results / folder`` for each folder; none if not committed."""
+    folders = (folders,) if isinstance(folders, str) else folders
+    return sorted(p.parent for folder in folders for p in (results / folder).glob("*/metrics.csv"))
 
 
 def _missing(ax: plt.Axes, title: str, what: str) -> None:

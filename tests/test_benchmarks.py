@@ -651,21 +651,21 @@ def test_paper_figures_draw_the_committed_runs_and_name_the_missing(tmp_path, mo
     import paper_figures as pf
 
     results = tmp_path / "results"
-    for seed, rates in enumerate([[0, 1, 1], [0, 0, 1]]):
-        run = results / "grid" / "dicurl" / f"seed{seed}"
+    for seed, (folder, rates) in enumerate([("grid", [0, 1, 1]), ("grid", [0, 0, 1]), ("later", [0, 1, 1])]):
+        run = results / folder / "dicurl" / f"seed{seed}"
         run.mkdir(parents=True)
         (run / "metrics.csv").write_text("env_steps,success_rate\n" + "".join(f"{1000 * i},{r}\n" for i, r in enumerate(rates, 1)))
         (run / "summary.json").write_text(json.dumps({"env": "PointUMaze", "method": "dicurl", "seed": seed}))
     (results / "grid" / "dicurl" / "seed0" / "curriculum_goals.csv").write_text(
         "env_steps,update,goal_0,goal_1\n1000,1,0.0,1.0\n2000,2,5.0,5.0\n3000,3,8.0,8.0\n")
     figure = pf.PaperFigure("fig_test", "a test figure", [
-        pf.CurvePanel("U", {"DiCuRL": "grid/dicurl", "plain SAC": "grid/plain_sac"}),
+        pf.CurvePanel("U", {"DiCuRL": ("grid/dicurl", "later/dicurl"), "plain SAC": "grid/plain_sac"}),
         pf.CurvePanel("Spiral", {"DiCuRL": "spiral/dicurl"}),
         pf.GoalsPanel("DiCuRL goals", "PointUMaze", "grid/dicurl/seed0"),
     ])
     fig = pf.draw_figure(figure, results)
     curves, spiral, goals = fig.axes[:3]
-    assert [t.get_text() for t in curves.get_legend().get_texts()] == ["DiCuRL (2 seeds, 0 held >= 0.9)"]
+    assert [t.get_text() for t in curves.get_legend().get_texts()] == ["DiCuRL (3 seeds, 0 held >= 0.9)"]
     assert any(t.get_text() == "not run: plain SAC" for t in curves.texts)
     assert not spiral.axison and any("no committed runs:\nDiCuRL" == t.get_text() for t in spiral.texts)
     assert len(goals.collections[0].get_offsets()) == 3
