@@ -1,4 +1,4 @@
-"""The paper's figures 1, 3, 4, 5, 6 and 17, drawn from the runs committed under ``benchmarks/results/``.
+"""The paper's figures 1, 3, 4, 5, 6, 16 and 17, drawn from the runs committed under ``benchmarks/results/``.
 
 Each figure names the committed run folders it draws (``FIGURES``); a panel whose runs are not
 committed says so on the figure instead of leaving it out, so the gap shows. Success curves
@@ -39,6 +39,7 @@ U_TEACHERS = "pointumaze_teachers_cpu/runs"
 N_TEACHERS = "pointnmaze_teachers_cpu/runs"
 # DiCuRL's three PointNMaze seeds on the teachers' harness: seeds 0-1, then seed 2 in a later folder
 N_DICURL = ("pointnmaze_q_term_cpu/dicurl/runs", "pointnmaze_harness_cpu/runs/dicurl")
+FETCH = "fetch_cpu/runs"
 TEACHER_LABELS = {"outpace": "OUTPACE", "gradient": "GRADIENT", "currot": "CURROT", "alp_gmm": "ALP-GMM",
                   "goal_gan": "GoalGAN", "vds": "VDS", "plr": "PLR", "acl": "ACL", "uniform": "uniform"}
 
@@ -110,6 +111,15 @@ FIGURES = [
         CurvePanel("PointNMaze", {"DiCuRL": N_DICURL,
                                   "SAC + HER + AIM, fixed start": "pointnmaze_cpu/runs/sac",
                                   "plain SAC (Fig. 5's)": "pointnmaze_plain_sac_cpu/runs"}),
+    ]),
+    PaperFigure("fig16_fetch", "Fig. 16: DiCuRL, HGG and DDPG + HER on FetchPush and FetchPickAndPlace with the "
+                "goals in the harder area (the paper: 5 seeds; here the committed runs, stopped where their budget ended)", [
+        CurvePanel("FetchPush, hard goals", {"DiCuRL": f"{FETCH}/FetchPush/dicurl", "HGG": f"{FETCH}/FetchPush/hgg",
+                                             "DDPG + HER": f"{FETCH}/FetchPush/ddpg_her"}),
+        CurvePanel("FetchPickAndPlace, hard goals", {
+            "DiCuRL": f"{FETCH}/FetchPickAndPlace/dicurl", "HGG": f"{FETCH}/FetchPickAndPlace/hgg",
+            "DDPG + HER": f"{FETCH}/FetchPickAndPlace/ddpg_her",
+            "DiCuRL, preset=authors_fetch": "fetch_pickandplace_cpu/runs/FetchPickAndPlace/dicurl_authors"}),
     ]),
     PaperFigure("fig6_st", "Fig. 6: DiCuRL against its s_T strategy (Supp. B)", [
         CurvePanel("PointUMaze", {"DiCuRL": f"{U_GRID}/dicurl", "s_T strategy": f"{U_GRID}/dicurl_st"}),

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import EngFormatter
 
 from torchrl_dicurl.trainers.success import SUSTAINED_KEY, success_summary
 from torchrl_dicurl.viz.runs import load_summary
@@ -126,6 +127,7 @@ def plot_success_curves(
             ax.plot(held, np.interp(held, steps, mean), "v", color=line.get_color(), markersize=7,
                     markeredgecolor="black")
     ax.set_xlabel("env steps")
+    ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 150k, not 150000: long runs' ticks stay apart
     ax.set_ylabel("test success rate")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
