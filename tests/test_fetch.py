@@ -189,6 +189,7 @@ def test_critic_targets_are_clipped_to_the_sparse_return_range(clip):
         assert out["target_value_max"].item() > 5.0
 
 
+@pytest.mark.filterwarnings("ignore:No target network updater")  # losses only: no target update
 def test_action_penalty_pulls_the_actor_off_the_action_bounds():
     from torchrl_dicurl.objectives import ActionPenaltyDDPGLoss
 
@@ -285,7 +286,8 @@ def test_ddpg_her_learns_fetch_reach_through_the_trainer(tmp_path):
     replay_buffer = make_her_replay_buffer(
         lambda td: sparse_goal_reward(td["next", "achieved_goal"], td["desired_goal"], 0.05))
     collector = Collector(train_env, make_ddpg_exploration(actor, train_env.action_spec),
-                          frames_per_batch=agent.frames_per_batch, total_frames=-1)
+                          frames_per_batch=agent.frames_per_batch, total_frames=-1,
+                          auto_register_policy_transforms=False)  # as the library's: the MLP needs none
     assert agent.target_update == "batch"
     trainer = make_trainer(cfg, collector, loss, updater, replay_buffer, tmp_path, Checkpoint())
     NormalizerHook(*normalizers).register(trainer)

@@ -38,6 +38,7 @@ def losses_and_grads(loss, batch):
     return out, torch.autograd.grad(total, params)
 
 
+@pytest.mark.filterwarnings("ignore:No target network updater")  # losses only: no target update
 def test_stacked_critics_give_sac_losses_and_gradients(maze_sac):
     actor, qvalue, batch = maze_sac
     reference = SACLoss(actor, qvalue, deactivate_vmap=True, **SAC_SETTINGS)

@@ -30,10 +30,12 @@ class ActionPenaltyDDPGLoss(DDPGLoss):
 
     Examples:
         >>> from torchrl_dicurl.envs import make_env
+        >>> from torchrl.objectives import SoftUpdate
         >>> from torchrl_dicurl.trainers.builders import make_ddpg_networks
         >>> env = make_env("FetchPush")
         >>> actor, qvalue = make_ddpg_networks(env, hidden_dim=16)
         >>> loss = ActionPenaltyDDPGLoss(actor, qvalue, action_l2=1.0)
+        >>> updater = SoftUpdate(loss, tau=0.05)  # the target networks' update, as with DDPGLoss
         >>> td = env.rollout(4)
         >>> sorted(k for k in loss(td).keys() if k.startswith("loss"))
         ['loss_action_l2', 'loss_actor', 'loss_value']

@@ -105,6 +105,7 @@ class StackedCriticSACLoss(SACLoss):
 
     Examples:
         >>> from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+        >>> from torchrl.objectives import SoftUpdate
         >>> from tensordict.nn import NormalParamExtractor, TensorDictSequential
         >>> actor = ProbabilisticActor(TensorDictSequential(
         ...     TensorDictModule(MLP(in_features=3, out_features=4, num_cells=[8]), ["observation"], ["p"]),
@@ -112,6 +113,7 @@ class StackedCriticSACLoss(SACLoss):
         ...     in_keys=["loc", "scale"], distribution_class=TanhNormal)
         >>> qvalue = ValueOperator(MLP(in_features=5, out_features=1, num_cells=[8]), in_keys=["observation", "action"])
         >>> loss = StackedCriticSACLoss(actor, qvalue, target_entropy=-2.0)
+        >>> updater = SoftUpdate(loss, tau=0.005)  # the target critics' update, as with SACLoss
         >>> td = TensorDict({"observation": torch.randn(4, 3), "action": torch.rand(4, 2),
         ...     ("next", "observation"): torch.randn(4, 3), ("next", "reward"): torch.randn(4, 1),
         ...     ("next", "done"): torch.zeros(4, 1, dtype=torch.bool),
