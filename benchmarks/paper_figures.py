@@ -78,7 +78,7 @@ FIGURES = [
         CurvePanel("PointUMaze", {"DiCuRL": f"{U_GRID}/dicurl", "OUTPACE": f"{U_TEACHERS}/outpace",
                                   "GRADIENT": f"{U_TEACHERS}/gradient", "SAC + HER + AIM": f"{U_GRID}/sac"}),
         CurvePanel("PointNMaze", {"DiCuRL": N_DICURL, "OUTPACE": f"{N_TEACHERS}/outpace",
-                                  "GRADIENT": f"{N_TEACHERS}/gradient", "SAC + HER + AIM": "pointnmaze_cpu/runs/sac"}),
+                                  "GRADIENT": f"{N_TEACHERS}/gradient", "SAC + HER + AIM": "pointnmaze_harness_cpu/runs/sac"}),
         CurvePanel("PointSpiralMaze", {"DiCuRL": "pointspiralmaze_cpu/runs/dicurl"}),
     ]),
     PaperFigure("fig17_teachers", "Fig. 17: the nine baseline teachers on DiCuRL's harness (SAC + HER + AIM reward + residual "
@@ -109,11 +109,11 @@ FIGURES = [
                                   "SAC + HER + AIM, random start": f"{U_GRID}/sac_random_start",
                                   "plain SAC (Fig. 5's)": "pointumaze_plain_sac_cpu/runs"}),
         CurvePanel("PointNMaze", {"DiCuRL": N_DICURL,
-                                  "SAC + HER + AIM, fixed start": "pointnmaze_cpu/runs/sac",
+                                  "SAC + HER + AIM, fixed start": "pointnmaze_harness_cpu/runs/sac",
                                   "plain SAC (Fig. 5's)": "pointnmaze_plain_sac_cpu/runs"}),
     ]),
     PaperFigure("fig16_fetch", "Fig. 16: DiCuRL, HGG and DDPG + HER on FetchPush and FetchPickAndPlace with the "
-                "goals in the harder area (the paper: 5 seeds; here the committed runs, stopped where their budget ended)", [
+                "goals in the harder area (the paper: 5 seeds; here the committed runs, each drawn to where it stopped)", [
         CurvePanel("FetchPush, hard goals", {"DiCuRL": f"{FETCH}/FetchPush/dicurl", "HGG": f"{FETCH}/FetchPush/hgg",
                                              "DDPG + HER": f"{FETCH}/FetchPush/ddpg_her"}),
         CurvePanel("FetchPickAndPlace, hard goals", {
