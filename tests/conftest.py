@@ -18,7 +18,8 @@ import pytest  # noqa: E402
 
 TINY_MAZE = (
     "agent.hidden_dim=32", "agent.num_layers=2", "agent.batch_size=32", "agent.init_random_steps=100",
-    "agent.frames_per_batch=50", "agent.buffer_capacity=5000", "curriculum.denoiser_hidden_dim=32",
+    "agent.frames_per_batch=50", "agent.updates_per_step=0.2", "agent.buffer_capacity=5000",
+    "curriculum.denoiser_hidden_dim=32",
     "curriculum.every_episodes=1", "curriculum.iterations=3", "curriculum.batch_size=64",
     "curriculum.pool_trajectories=10", "curriculum.n_desired_goals=5", "curriculum.aim_every_steps=100",
     "curriculum.aim_batch_size=32", "eval_every_steps=100", "eval_episodes=2", "checkpoint_every_steps=100",
