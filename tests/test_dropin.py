@@ -249,13 +249,19 @@ def test_batched_env_on_top():
     env = TransformedEnv(SerialEnv(2, lambda: goal_env("PointMaze_Medium-v3")))
     curriculum = DiCuRLCurriculum(env, sac_loss(goal_env("PointMaze_Medium-v3")), distance_threshold=0.45,
                                   goal_low=-3.0, goal_high=3.0, **TINY)
+    env.set_seed(0)
     collector = Collector(env, RandomPolicy(env.action_spec), frames_per_batch=100, total_frames=400)
+    ended = 0
     for frames, batch in enumerate(collector, start=1):
         assert batch.shape == (2, 50)
         curriculum.replay_buffer.extend(batch.reshape(-1))
         curriculum.observe(batch, 100 * frames)
+        ended += int(batch["next", "done"].sum())
     collector.shutdown(close_env=False)
-    assert curriculum.pool.episodes_finished == 8 and len(curriculum.sample_desired_goals(8).unique(dim=0)) == 8
+    # 8 episodes run to the 50-step limit; one that reaches its curriculum goal early ends sooner
+    # and adds one: the pool must hold every episode that ended.
+    assert ended >= 8 and curriculum.pool.episodes_finished == ended
+    assert len(curriculum.sample_desired_goals(8).unique(dim=0)) == 8
     curriculum.refresh()
     td = env.reset()
     assert (td["curriculum_goal_id"] >= 0).all() and ((td["desired_goal"] - td["task_goal"]).norm(dim=-1) > 1e-3).all()
