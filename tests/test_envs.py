@@ -124,6 +124,42 @@ def test_feasibility_respects_the_radius():
     assert not maze.is_feasible([50.0, 50.0])  # off the grid
 
 
+# ------------------------------------------------------------- path length
+def test_path_distance_runs_along_the_corridors_not_through_the_walls():
+    spiral, u = get_maze("PointSpiralMaze"), get_maze("PointUMaze")
+    # the Spiral's first corridor runs straight east from the start: there it is the plain distance
+    np.testing.assert_allclose(spiral.path_distance([[0.0, 0.0], [4.0, 0.0], [8.0, 0.0]]), [0.0, 4.0, 8.0])
+    assert spiral.path_distance([1.6, 1.6]) == pytest.approx(math.hypot(1.6, 1.6))  # and diagonally, inside a cell
+    # the U's goal is 8 straight up through a wall; the way round lies between the exact
+    # shortest way (hugging the inner wall's corners, 2 sqrt(40) + 4) and the corridors' centre lines (24)
+    assert 2 * math.sqrt(40) + 4 <= u.path_distance(u.goal) <= 24.0
+    for maze in (spiral, u):
+        assert maze.path_progress(maze.goal) == pytest.approx(1.0)
+        assert np.isnan(maze.path_distance([[0.0, 4.0 if maze is u else -4.0], [100.0, 0.0]])).all()  # wall, off grid
+
+
+@pytest.mark.parametrize("name", MAZE_NAMES)
+def test_path_distance_is_a_distance_through_free_space(name):
+    """Never shorter than the straight line, and changing no faster than the point moves,
+    between nearby free points: both up to the grid it is measured on (a point counts as its
+    sub-cell's centre)."""
+    maze = get_maze(name)
+    sub_cell_diagonal = math.sqrt(2) * maze.cell_size / 5
+    rng = np.random.default_rng(0)
+    low, high = maze.bounds
+    points = rng.uniform(low, high, size=(3000, 2))
+    points = points[~maze.in_wall(points)]
+    distance = maze.path_distance(points)
+    assert np.isfinite(distance).all()  # every free cell is connected to the start
+    assert (distance >= np.linalg.norm(points - np.asarray(maze.start), axis=-1) - sub_cell_diagonal / 2).all()
+    nearby = points + rng.uniform(-0.5, 0.5, size=points.shape)
+    free = ~maze.in_wall(nearby) & (maze.cell_index(nearby) == maze.cell_index(points)).all(-1)
+    step = np.linalg.norm(nearby - points, axis=-1)
+    assert (np.abs(maze.path_distance(nearby) - distance)[free] <= step[free] + 2 * sub_cell_diagonal).all()
+    # and it winds: the goal is much farther along the maze than in a straight line
+    assert maze.path_distance(maze.goal) > 1.5 * np.linalg.norm(np.subtract(maze.goal, maze.start))
+
+
 # ------------------------------------------------------------------ mjcf
 @pytest.mark.parametrize("name", MAZE_NAMES)
 def test_mjcf_walls_cover_exactly_the_wall_cells(name):

@@ -16,10 +16,12 @@ import numpy as np
 import pytest
 from conftest import TINY_MAZE
 
+from torchrl_dicurl.envs import get_maze
 from torchrl_dicurl.trainers import compose_config, train
 from torchrl_dicurl.viz import (
     NotARunDirError,
     check_run_dir,
+    curriculum_progress,
     diffusion_chain,
     group_runs,
     load_curriculum_episodes,
@@ -36,7 +38,7 @@ from torchrl_dicurl.viz import (
 )
 from torchrl_dicurl.viz.__main__ import main
 
-PER_RUN = ("curriculum", "trained_goals", "diffusion_chain", "aim_q_maps")
+PER_RUN = ("curriculum", "trained_goals", "progress", "diffusion_chain", "aim_q_maps")
 
 
 @pytest.fixture(scope="module")
@@ -124,6 +126,22 @@ def test_trained_goals_plot_has_every_fed_back_episode_once(run_dir):
     fig = plot_trained_goals("PointUMaze", load_curriculum_episodes(run_dir), moments=2)
     offsets = np.concatenate([ax.collections[0].get_offsets() for ax in fig.axes if ax.collections])
     np.testing.assert_allclose(offsets, [[float(r["goal_0"]), float(r["goal_1"])] for r in rows])
+
+
+def test_progress_counts_every_episode_once_and_reads_reached_goals_only(run_dir):
+    episodes = load_curriculum_episodes(run_dir)
+    progress = curriculum_progress("PointUMaze", episodes, windows=3)
+    assert progress["episodes"].sum() == len(episodes["success"])
+    assert progress["env_steps"][-1] == episodes["env_steps"].max()
+    np.testing.assert_allclose(np.nansum(progress["reached"] * progress["episodes"]), episodes["success"].sum())
+    # the farthest goal reached is the farthest of the reached ones, however far the others lie
+    made_up = {"env_steps": np.array([10.0, 20.0, 30.0]), "success": np.array([1, 0, 0]),
+               "goals": np.array([[0.0, 0.0], [8.0, 0.0], [0.0, 8.0]])}  # the start, the corner, the goal
+    one = curriculum_progress("PointUMaze", made_up, windows=1)
+    corner = get_maze("PointUMaze").path_progress([8.0, 0.0])
+    assert (one["farthest_reached"][0], one["median"][0], one["reached"][0]) == (0.0, corner, pytest.approx(1 / 3))
+    made_up["success"] = np.array([0, 0, 1])
+    assert curriculum_progress("PointUMaze", made_up, windows=1)["farthest_reached"][0] == pytest.approx(1.0)
 
 
 def test_diffusion_chain_runs_from_noise_to_goals(run_dir):

@@ -17,10 +17,12 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
+import networkx as nx
 import numpy as np
 
 __all__ = [
     "AGENT_RADIUS",
+    "PATH_SUBCELLS",
     "MAZES",
     "MazeSpec",
     "N_MAZE",
@@ -31,6 +33,10 @@ __all__ = [
 
 #: Radius of the point agent used for wall collisions (mujoco_maze's point).
 AGENT_RADIUS = 0.4
+
+#: Sub-cells per cell side of the grid :meth:`MazeSpec.path_distance` measures on. Odd, so
+#: that every cell centre (the start, the goals) is a sub-cell centre.
+PATH_SUBCELLS = 5
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -199,6 +205,73 @@ class MazeSpec:
         if points.shape[-1:] != (2,):
             raise ValueError(f"points must have shape (..., 2), got {points.shape}")
         return ~self.in_wall(points) & (self.wall_distance(points) >= radius)
+
+    # ----------------------------------------------------------- path length
+    def path_distance(self, points: np.ndarray | list) -> np.ndarray:
+        """Length of the shortest way through free space from the start to each point.
+
+        Measured on a grid of :data:`PATH_SUBCELLS` x :data:`PATH_SUBCELLS` sub-cells a cell,
+        from the start's sub-cell to the point's, with straight and diagonal moves (a diagonal
+        only where both sub-cells beside it are free, so no way cuts a wall's corner). Unlike
+        the straight-line distance, it grows along a corridor as the maze winds: it says how far
+        along the maze a goal lies.
+
+        Args:
+            points (array-like): ``(..., 2)`` positions.
+
+        Returns:
+            A float array of shape ``points.shape[:-1]``, in world units; ``nan`` for a point in
+            a wall or off the grid.
+
+        Examples:
+            >>> U_MAZE.path_distance([[0.0, 0.0], [8.0, 0.0], [0.0, 8.0], [0.0, 4.0]]).round(1)
+            array([ 0. ,  8. , 18.9,  nan])
+
+            The way to the goal round the U's bend hugs its inner corners: 18.9 against 24 for
+            the corridors' centre lines.
+        """
+        points = np.asarray(points, dtype=np.float64)
+        k, size = PATH_SUBCELLS, self.cell_size / PATH_SUBCELLS
+        i_r, j_r = self.start_cell
+        shift = (self.cell_size / 2) / size
+        rows, cols = (np.floor(points[..., 1] / size + shift).astype(np.int64) + i_r * k,
+                      np.floor(points[..., 0] / size + shift).astype(np.int64) + j_r * k)
+        field = self._path_field
+        inside = (rows >= 0) & (rows < field.shape[0]) & (cols >= 0) & (cols < field.shape[1])
+        distance = np.full(points.shape[:-1], np.nan)
+        distance[inside] = field[rows[inside], cols[inside]]
+        return distance
+
+    def path_progress(self, points: np.ndarray | list) -> np.ndarray:
+        """:meth:`path_distance` as a share of the way from the start to the nominal goal.
+
+        ``0`` at the start, ``1`` at :attr:`goal` (a little beyond ``1`` in the far corners of
+        the goal's cell); ``nan`` in a wall or off the grid.
+
+        Examples:
+            >>> SPIRAL_MAZE.path_progress([[0.0, 0.0], [8.0, 8.0], [-8.0, -8.0], [8.0, -8.0]]).round(2)
+            array([0.  , 0.27, 0.76, 1.  ])
+        """
+        return self.path_distance(points) / self.path_distance(self.goal)
+
+    @cached_property
+    def _path_field(self) -> np.ndarray:
+        """:meth:`path_distance` at every sub-cell centre (read-only), from networkx's Dijkstra."""
+        k = PATH_SUBCELLS
+        free = np.repeat(np.repeat(~self.walls, k, axis=0), k, axis=1)
+        graph = nx.Graph()
+        for a, b in np.argwhere(free):
+            for da, db in ((0, 1), (1, 0), (1, 1), (1, -1)):
+                na, nb = a + da, b + db
+                if (0 <= na < free.shape[0] and 0 <= nb < free.shape[1] and free[na, nb]
+                        and free[a, nb] and free[na, b]):
+                    graph.add_edge((a, b), (na, nb), weight=math.hypot(da, db))
+        i_r, j_r = self.start_cell
+        lengths = nx.single_source_dijkstra_path_length(graph, (i_r * k + k // 2, j_r * k + k // 2))
+        field = np.full(free.shape, np.nan)
+        for (a, b), length in lengths.items():
+            field[a, b] = length * self.cell_size / k
+        return _readonly(field)
 
     @cached_property
     def _lookup(self) -> tuple:

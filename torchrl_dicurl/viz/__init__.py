@@ -6,10 +6,12 @@ training runs (see :func:`~torchrl_dicurl.viz.report.write_plots`).
 from __future__ import annotations
 
 from torchrl_dicurl.viz.curriculum import (
+    curriculum_progress,
     diffusion_chain,
     load_curriculum_episodes,
     load_curriculum_goals,
     plot_curriculum_goals,
+    plot_curriculum_progress,
     plot_diffusion_chain,
     plot_trained_goals,
     pool_states,
@@ -42,6 +44,7 @@ __all__ = [
     "NotARunDirError",
     "aim_reward_map",
     "check_run_dir",
+    "curriculum_progress",
     "diffusion_chain",
     "draw_maze",
     "goal_grid",
@@ -54,6 +57,7 @@ __all__ = [
     "load_summary",
     "plot_contour_map",
     "plot_curriculum_goals",
+    "plot_curriculum_progress",
     "plot_diffusion_chain",
     "plot_maps",
     "plot_success_by_env",

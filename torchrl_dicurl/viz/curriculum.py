@@ -14,17 +14,20 @@ from matplotlib.axes import Axes
 from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
 
-from torchrl_dicurl.modules.diffusion import GoalDiffusion
 from torchrl_dicurl.data import TrajectoryPool
+from torchrl_dicurl.envs.layouts import get_maze
+from torchrl_dicurl.modules.diffusion import GoalDiffusion
 from torchrl_dicurl.viz.maze import draw_maze
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
+    "curriculum_progress",
     "diffusion_chain",
     "load_curriculum_episodes",
     "load_curriculum_goals",
     "plot_curriculum_goals",
+    "plot_curriculum_progress",
     "plot_diffusion_chain",
     "plot_trained_goals",
     "pool_states",
@@ -126,6 +129,69 @@ def plot_trained_goals(maze: Any, episodes: dict[str, np.ndarray], moments: int 
     if title:
         fig.suptitle(title)
     return fig
+
+
+def curriculum_progress(maze: Any, episodes: dict[str, np.ndarray], windows: int = 20) -> dict[str, np.ndarray]:
+    """How far along the maze the goals of a teacher's episodes lie, window by window.
+
+    A goal's progress is :meth:`~torchrl_dicurl.envs.layouts.MazeSpec.path_progress`: the
+    length of the way to it through the maze as a share of the way to the task's goal (0 at the
+    start, 1 at the goal). The run's env steps are cut into ``windows`` stretches of equal
+    length; for each, the numbers the paper's curriculum pictures (Figs. 3, 7-9) show by eye.
+
+    Args:
+        maze: a maze name, ``MazeSpec`` or ``PointMazeEnv``.
+        episodes: :func:`load_curriculum_episodes`'s columns.
+        windows: stretches of training.
+
+    Returns:
+        One ``(windows,)`` array each: ``env_steps`` (the stretch's end), ``episodes`` (that
+        ended in it), ``median`` (progress of their goals; walls left out), ``farthest_reached``
+        (the farthest goal an episode reached; ``nan`` if none did), ``reached`` (the share of
+        episodes that reached their goal) and ``in_wall`` (the share of goals in a wall).
+
+    Examples:
+        >>> episodes = {"env_steps": np.array([100.0, 200.0, 300.0, 400.0]), "success": np.array([1, 0, 1, 0]),
+        ...             "goals": np.array([[4.0, 0.0], [8.0, 8.0], [8.0, 4.0], [0.0, 4.0]])}
+        >>> progress = curriculum_progress("PointUMaze", episodes, windows=2)
+        >>> progress["farthest_reached"].round(2), progress["in_wall"]
+        (array([0.21, 0.54]), array([0. , 0.5]))
+    """
+    steps, success = episodes["env_steps"], np.asarray(episodes["success"], dtype=bool)
+    progress = get_maze(maze).path_progress(episodes["goals"])
+    edges = np.linspace(0.0, steps.max() if len(steps) else 0.0, windows + 1)
+    which = np.clip(np.searchsorted(edges, steps, side="left") - 1, 0, windows - 1)
+    table: dict[str, list[float]] = {k: [] for k in ("episodes", "median", "farthest_reached", "reached", "in_wall")}
+    for w in range(windows):
+        here, walled = which == w, np.isnan(progress)
+        table["episodes"].append(here.sum())
+        table["median"].append(np.median(progress[here & ~walled]) if (here & ~walled).any() else np.nan)
+        reached = progress[here & success & ~walled]
+        table["farthest_reached"].append(reached.max() if len(reached) else np.nan)
+        table["reached"].append(success[here].mean() if here.any() else np.nan)
+        table["in_wall"].append(walled[here].mean() if here.any() else np.nan)
+    return {"env_steps": edges[1:], **{k: np.asarray(v, dtype=float) for k, v in table.items()}}
+
+
+def plot_curriculum_progress(progress: dict[str, np.ndarray], ax: Axes | None = None, *,
+                             title: str | None = None) -> Axes:
+    """Draws :func:`curriculum_progress` over env steps: the goals' median and the farthest reached.
+
+    Examples:
+        >>> progress = {"env_steps": np.array([1e3, 2e3]), "median": np.array([0.2, 0.4]),
+        ...             "farthest_reached": np.array([0.1, np.nan])}
+        >>> [line.get_label() for line in plot_curriculum_progress(progress).get_lines()]
+        ['goals trained on (median)', 'farthest goal reached', 'task goal']
+    """
+    if ax is None:
+        ax = plt.subplots(figsize=(5.0, 3.2), layout="constrained")[1]
+    steps = progress["env_steps"]
+    ax.plot(steps, progress["median"], marker=".", label="goals trained on (median)")
+    ax.plot(steps, progress["farthest_reached"], marker=".", label="farthest goal reached")
+    ax.axhline(1.0, color="grey", linestyle="--", label="task goal")
+    ax.set(xlabel="env steps", ylabel="share of the way to the goal", ylim=(-0.05, 1.15), title=title)
+    ax.legend(loc="upper left", fontsize="small")
+    return ax
 
 
 def plot_curriculum_goals(

@@ -17,10 +17,12 @@ from matplotlib.figure import Figure
 from torchrl_dicurl.envs import gym_unwrapped
 from torchrl_dicurl.envs.layouts import MAZES, get_maze
 from torchrl_dicurl.viz.curriculum import (
+    curriculum_progress,
     diffusion_chain,
     load_curriculum_episodes,
     load_curriculum_goals,
     plot_curriculum_goals,
+    plot_curriculum_progress,
     plot_diffusion_chain,
     plot_trained_goals,
     pool_states,
@@ -94,7 +96,9 @@ def write_plots(
     ``success_curves.png`` groups all runs; each run ``<name>`` (its folder name, with
     parent folders when names clash) adds ``<name>_curriculum.png`` when it has a
     ``curriculum_goals.csv``, ``<name>_trained_goals.png`` (the goals of its episodes at three
-    stretches of training, any teacher) when it has a ``curriculum_episodes.csv``,
+    stretches of training, any teacher) and ``<name>_progress.png`` (how far along the maze
+    those goals lie, :func:`~torchrl_dicurl.viz.curriculum.curriculum_progress`) when it has a
+    ``curriculum_episodes.csv``,
     ``<name>_diffusion_chain.png`` (curriculum methods) and
     ``<name>_aim_q_maps.png`` when it has a checkpoint.
 
@@ -126,8 +130,11 @@ def write_plots(
         if (run_dir / "curriculum_goals.csv").is_file():
             written.append(_save(_curriculum_figure(run_dir, title), out / f"{name}_curriculum.png", dpi))
         if (run_dir / "curriculum_episodes.csv").is_file():
-            fig = plot_trained_goals(summary["env"], load_curriculum_episodes(run_dir), title=f"{title}: goals trained on")
+            episodes = load_curriculum_episodes(run_dir)
+            fig = plot_trained_goals(summary["env"], episodes, title=f"{title}: goals trained on")
             written.append(_save(fig, out / f"{name}_trained_goals.png", dpi))
+            ax = plot_curriculum_progress(curriculum_progress(summary["env"], episodes), title=f"{title}: along the maze")
+            written.append(_save(ax.figure, out / f"{name}_progress.png", dpi))
         if latest_checkpoint(run_dir) is None:
             logger.warning("%s has no checkpoint: no diffusion chain or AIM/Q maps", run_dir)
             continue
