@@ -28,6 +28,7 @@ import datetime
 import importlib.util
 import json
 import logging
+import math
 import shlex
 import statistics
 import subprocess
@@ -612,6 +613,57 @@ def per_seed_markdown(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+PROGRESS_FIELDS = ("run", "env", "method", "seed", "episodes", "reached", "goal_progress_last_10pct",
+                   "farthest_reached")
+"""``curriculum_progress.csv``'s columns: one row per maze run that wrote ``curriculum_episodes.csv``."""
+
+PROGRESS_CAPTION = (
+    "## How far along the maze the training goals got\n\n"
+    "A goal's progress is the length of the way to it through the maze as a share of the way from the "
+    "start to the task's goal: 0 at the start, 1 at the goal, a little above 1 in the far corners of the "
+    "goal's cell (`MazeSpec.path_progress`). Per run that "
+    "recorded its training episodes' goals: the share of its episodes that reached their goal, the median "
+    "progress of the goals of its episodes in the last 10 % of its env steps, and the progress of the "
+    "farthest goal an episode reached. A run without a teacher trains on the task's goal, at 1 by "
+    "construction.\n")
+
+
+def progress_rows(runs: Sequence[tuple[str, Path, dict[str, Any]]]) -> list[dict[str, Any]]:
+    """One row per maze run (name, dir, summary) with a ``curriculum_episodes.csv``: the fields of
+    :data:`PROGRESS_FIELDS`, from :func:`torchrl_dicurl.viz.curriculum_progress`."""
+    from torchrl_dicurl.envs.layouts import MAZES
+    from torchrl_dicurl.viz import curriculum_progress, load_curriculum_episodes
+    from torchrl_dicurl.viz.runs import run_env, run_method
+
+    def rounded(value: float) -> float | None:
+        return None if math.isnan(value) else round(float(value), 3)
+
+    rows = []
+    for name, run_dir, summary in runs:
+        if summary["env"] not in MAZES or not (run_dir / "curriculum_episodes.csv").is_file():
+            continue
+        episodes = load_curriculum_episodes(run_dir)
+        whole = curriculum_progress(summary["env"], episodes, windows=1)
+        tenths = curriculum_progress(summary["env"], episodes, windows=10)
+        rows.append({"run": name, "env": run_env(summary), "method": run_method(summary), "seed": summary["seed"],
+                     "episodes": int(whole["episodes"][0]), "reached": rounded(whole["reached"][0]),
+                     "goal_progress_last_10pct": rounded(tenths["median"][-1]),
+                     "farthest_reached": rounded(whole["farthest_reached"][0])})
+    return sorted(rows, key=lambda r: (r["env"], r["method"], r["seed"]))
+
+
+def progress_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The rows of :func:`progress_rows` as a Markdown table ("no run recorded its goals" if none)."""
+    if not rows:
+        return "No run recorded its training episodes' goals.\n"
+    lines = ["| run | env | method | seed | episodes | reached their goal | goals' progress, last 10 % "
+             "| farthest goal reached |", "|---|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        cells = ["—" if r[k] is None else f"{r[k]:.2f}" for k in PROGRESS_FIELDS[5:]]
+        lines.append(f"| {r['run']} | {r['env']} | {r['method']} | {r['seed']} | {r['episodes']:,} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_csv(path: Path, rows: Sequence[dict[str, Any]], fields: Sequence[str]) -> Path:
     """Writes ``rows`` with ``fields`` as columns (``None`` as an empty cell)."""
     with path.open("w", newline="") as f:
@@ -639,7 +691,8 @@ def _notes(threshold: float) -> str:
 
 def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: str | None = None,
                  plot: bool = True) -> list[Path]:
-    """Writes Tables 2 and 4, the per-seed table (Markdown + CSV) and the success curves.
+    """Writes Tables 2 and 4, the per-seed and curriculum-progress tables (Markdown + CSV) and the
+    success curves.
 
     Args:
         paths: run dirs, or folders searched for run dirs (see :func:`find_runs`).
@@ -649,7 +702,8 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
 
     Returns:
         The files written: ``sample_efficiency.md``, ``table2_steps_to_1.0.csv``,
-        ``table4_steps_to_0.3.csv``, ``honest_steps.csv``, ``per_seed.csv`` and ``success_curves.png``.
+        ``table4_steps_to_0.3.csv``, ``honest_steps.csv``, ``per_seed.csv``, ``curriculum_progress.csv``
+        and ``success_curves.png``.
     """
     from torchrl_dicurl.viz.runs import load_summary, run_names
 
@@ -679,6 +733,9 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
     written.append(write_csv(out / "per_seed.csv", seed_rows, PER_SEED_FIELDS))
     parts += ["## Per run\n", "Wall clock is the runs' own, on the machine that trained them.\n",
               per_seed_markdown(seed_rows)]
+    progress = progress_rows(list(zip(run_names(run_dirs), run_dirs, summaries)))
+    written.append(write_csv(out / "curriculum_progress.csv", progress, PROGRESS_FIELDS))
+    parts += [PROGRESS_CAPTION, progress_markdown(progress)]
     if plot:
         written.append(_plot(run_dirs, out / "success_curves.png"))
         parts += ["## Success curves\n", "Mean test success rate over seeds, +-1 std band (paper Fig. 1).\n",
@@ -727,11 +784,23 @@ def _plot(run_dirs: Sequence[Path], path: Path) -> Path:
     return path
 
 
+def repo_relative(arg: str) -> str:
+    """``arg`` relative to the repository if it is an absolute path inside it, so that the command
+    a committed table records holds no path of the machine that ran it.
+
+    Examples:
+        >>> repo_relative(str(REPO / "benchmarks" / "results" / "runs")), repo_relative("--out")
+        ('benchmarks/results/runs', '--out')
+    """
+    path = Path(arg)
+    return path.relative_to(REPO).as_posix() if path.is_absolute() and path.is_relative_to(REPO) else arg
+
+
 def make_tables(args: argparse.Namespace) -> int:
     """``table`` subcommand: writes the report files and prints their paths."""
     from torchrl_dicurl.viz.runs import NotARunDirError
 
-    command = shlex.join(["python", "benchmarks/sample_efficiency.py", *args.argv])
+    command = shlex.join(["python", "benchmarks/sample_efficiency.py", *map(repo_relative, args.argv)])
     try:
         written = write_report(args.paths, args.out, command=command, plot=not args.no_plot)
     except NotARunDirError as error:

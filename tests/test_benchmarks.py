@@ -23,6 +23,7 @@ import sample_efficiency as se  # noqa: E402
 import throughput as tp  # noqa: E402
 from paper_numbers import PAPER_STEPS_TO_SUCCESS  # noqa: E402
 from conftest import TINY_MAZE  # noqa: E402
+from torchrl_dicurl.envs import get_maze  # noqa: E402
 
 TINY_FETCH = (
     "agent.hidden_dim=16", "agent.num_layers=2", "agent.batch_size=16", "agent.updates_per_step=0.1",
@@ -421,6 +422,28 @@ def test_standard_area_fetch_runs_are_a_task_of_their_own(tmp_path, flat):
             "hard": "FetchPush", "standard": "FetchPush (standard area)"}
 
 
+def test_progress_table_reads_each_maze_runs_training_goals(tmp_path):
+    """The curriculum-progress table: one row per maze run with a ``curriculum_episodes.csv``, the
+    last 10 % of its goals' median progress along the maze and the farthest goal it reached."""
+    root = tmp_path / "grid"
+    maze = write_fake_run(root / "u", "PointUMaze", "alp_gmm", 0, 20_000, None)
+    # 10 episodes: the first nine at the corner (8, 0), reached, the last one at the goal, missed
+    lines = ["env_steps,episode,goal_id,success,goal_0,goal_1"]
+    lines += [f"{1000 * k},{k},-1,{int(k < 10)},{8.0 if k < 10 else 0.0},{0.0 if k < 10 else 8.0}" for k in range(1, 11)]
+    (maze / "curriculum_episodes.csv").write_text("\n".join(lines) + "\n")
+    write_fake_run(root / "n", "PointNMaze", "sac", 0, 20_000, None)  # no episodes table: no row
+    fetch = write_fake_run(root / "f", "FetchPush", "dicurl", 0, None, None)
+    (fetch / "curriculum_episodes.csv").write_text("env_steps,episode,goal_id,success,goal_0,goal_1,goal_2\n")
+    report, *files = se.write_report([root], tmp_path / "out", plot=False)
+    with open(tmp_path / "out" / "curriculum_progress.csv") as f:
+        (row,) = list(csv.DictReader(f))
+    corner = get_maze("PointUMaze").path_progress([8.0, 0.0])
+    assert (row["run"], row["method"], row["episodes"], float(row["reached"])) == ("u", "alp_gmm", "10", 0.9)
+    assert float(row["goal_progress_last_10pct"]) == 1.0  # the last tenth holds the one episode at the goal
+    assert float(row["farthest_reached"]) == pytest.approx(corner, abs=1e-3)  # the goal itself was missed
+    assert "| u | PointUMaze | alp_gmm | 0 | 10 | 0.90 | 1.00 |" in report.read_text()
+
+
 COMMITTED_GRIDS = sorted(p.parent for p in (REPO / "benchmarks" / "results").glob("**/runs")
                          if (p.parent / "tables").is_dir())
 
@@ -430,7 +453,8 @@ def test_committed_tables_are_what_the_table_command_prints_from_the_committed_r
     """A results folder with ``runs/`` (their summaries and metrics) and ``tables/``: rerunning
     the table command on the runs gives the committed CSV tables, number for number."""
     se.write_report([results / "runs"], tmp_path, plot=False)
-    for name in ("table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv", "honest_steps.csv", "per_seed.csv"):
+    for name in ("table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv", "honest_steps.csv", "per_seed.csv",
+                 "curriculum_progress.csv"):
         assert (tmp_path / name).read_text() == (results / "tables" / name).read_text(), name
 
 
