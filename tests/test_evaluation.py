@@ -10,7 +10,7 @@ import pytest
 import torch
 from tensordict.nn import TensorDictModule
 
-from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env, make_serial_env
+from torchrl_dicurl.envs import get_maze, gym_envs, gym_unwrapped, make_env, make_serial_env
 from torchrl_dicurl.trainers import EnvRandomState, EvaluationHook, TrainConfig, build_run, rollout_episodes
 from torchrl_dicurl.trainers.assemble import make_task
 from torchrl_dicurl.trainers.run_dir import RunDirError
@@ -74,6 +74,29 @@ def test_the_batched_evaluation_scores_what_the_sequential_one_scores(success_at
     assert 0 < sum(rates) < 8
     assert result["success_rate"] == pytest.approx(sum(rates) / 8)
     assert result["mean_final_distance"] == pytest.approx(sum(s["mean_final_distance"] for s in scores) / 8, abs=1e-4)
+
+
+def test_final_progress_is_how_far_along_the_maze_each_test_episode_ended():
+    maze = get_maze("PointUMaze")
+    hook = EvaluationHook(make_serial_env("PointUMaze", 6, seed=SEED, random_start=True), PURSUIT, episodes=6,
+                          max_steps=100, progress=lambda goals: torch.as_tensor(maze.path_progress(goals.numpy())))
+    result = hook.evaluate()
+    ends = np.stack([runs[0][-1]["next", "achieved_goal"].numpy() for runs in _one_by_one(6, [1] * 6, 100)])
+    assert result["mean_final_progress"] == pytest.approx(maze.path_progress(ends).mean(), abs=1e-4)
+    assert 0.0 < result["mean_final_progress"] < 1.0  # some random starts get round the bend, some do not
+    assert hook.fields[-1] == "mean_final_progress" and "mean_final_progress" not in EvaluationHook(
+        make_env("PointUMaze"), PURSUIT).fields
+
+
+def test_the_maze_recipe_reports_final_progress_and_fetch_does_not(tiny_config):
+    run = build_run(tiny_config())
+    assert run.evaluation.progress is not None
+    ends = torch.tensor([[0.0, 0.0], [0.0, 8.0]])
+    torch.testing.assert_close(run.evaluation.progress(ends), torch.tensor([0.0, 1.0], dtype=torch.float64))
+    run.trainer.collector.shutdown()
+    fetch = make_task(tiny_config(script="train_fetch"))
+    assert fetch.progress is None
+    fetch.close()
 
 
 def test_rollout_episodes_refuses_a_two_dimensional_batch():

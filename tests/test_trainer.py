@@ -34,6 +34,7 @@ def test_smoke_run_writes_outputs_with_finite_losses(tiny_config, env):
         rows = list(csv.DictReader(f))
     assert [int(r["env_steps"]) for r in rows] == [100, 200, 300]
     assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows)
+    assert all(0.0 <= float(r["mean_final_progress"]) <= 1.2 for r in rows)  # how far along the maze
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["config"]["output_dir"] == "."  # no path of this machine in what a run keeps
     assert json.loads((out / "run.json").read_text())["config"]["output_dir"] == "."

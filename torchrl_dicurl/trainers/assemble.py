@@ -107,6 +107,13 @@ class Task:
         sample = getattr(self.gym, "sample_initial_achieved_goals", None)
         return None if sample is None else (lambda n: torch.as_tensor(sample(n), dtype=torch.float32))
 
+    @property
+    def progress(self) -> Callable[[torch.Tensor], torch.Tensor] | None:
+        """``(n, d) -> (n,)`` how far along the task achieved goals lie: a maze's
+        ``MazeSpec.path_progress`` (0 at the start, 1 at the goal); ``None`` without a maze (Fetch)."""
+        maze = getattr(self.gym, "maze", None)
+        return None if maze is None else (lambda goals: torch.as_tensor(maze.path_progress(goals.cpu().numpy())))
+
 
 @dataclass
 class Agent:
@@ -532,7 +539,7 @@ def build_run(cfg: TrainConfig) -> Run:
             task.eval_env, agent.actor, every_steps=cfg.eval_every_steps, episodes=cfg.eval_episodes,
             max_steps=task.horizon, table=METRICS_TABLE, stop_at_success=cfg.stop_at_success,
             stop_margin_steps=cfg.stop_margin_steps,
-            success_at=cfg.env.eval_success,
+            success_at=cfg.env.eval_success, progress=task.progress,
         ),
     )
     register_algorithm2(trainer, hooks)

@@ -604,12 +604,19 @@ class EvaluationHook(TrainerHookBase):
             hit; a margin of a few evaluations shows whether the success holds).
         success_at: ``"any"`` (the mazes: the goal reached at any step) or ``"final"``
             (Fetch, as HER/HGG report it: the object at the goal at the last step).
+        progress: if given, maps the episodes' final achieved goals ``(n, goal_dim)`` to how far
+            along the task they lie (a maze's :meth:`~torchrl_dicurl.envs.layouts.MazeSpec.path_progress`:
+            0 at the start, 1 at the goal); each evaluation then also reports their mean,
+            ``mean_final_progress``, the table's last column. In a maze the straight-line
+            distance misleads (an agent pressed against the wall nearest the goal looks close):
+            this says how far along the maze the policy gets while its success is still 0.
 
     Examples:
         >>> EvaluationHook(eval_env, actor, max_steps=100).register(trainer)  # doctest: +SKIP
     """
 
     FIELDS = ("env_steps", "success_rate", "mean_final_distance", "wall_clock_s")
+    """The table's columns; ``mean_final_progress`` follows them when the hook has ``progress``."""
 
     def __init__(
         self,
@@ -624,10 +631,13 @@ class EvaluationHook(TrainerHookBase):
         stop_at_success: float | None = None,
         stop_margin_steps: int = 0,
         success_at: str = "any",
+        progress: Callable[[torch.Tensor], torch.Tensor] | None = None,
     ) -> None:
         if success_at not in ("any", "final"):
             raise ValueError(f"success_at must be 'any' or 'final', got {success_at!r}")
         self.success_at = success_at
+        self.progress = progress
+        self.fields = self.FIELDS + (("mean_final_progress",) if progress is not None else ())
         self.env = env
         self.stop_at_success = stop_at_success
         self.stop_margin_steps = stop_margin_steps
@@ -645,17 +655,21 @@ class EvaluationHook(TrainerHookBase):
     @torch.no_grad()
     def evaluate(self) -> dict[str, float]:
         """Runs ``episodes`` deterministic rollouts and returns success rate and distance."""
-        successes, distances = [], []
+        successes, distances, finals = [], [], []
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             for episode in rollout_episodes(self.env, self.policy, self.episodes, self.max_steps):
                 success = episode["next", self.success_key]
                 successes.append((success[-1] if self.success_at == "final" else success).any().item())
                 final = episode[-1]["next"]
                 distances.append((final["achieved_goal"] - final["desired_goal"]).norm().item())
-        return {
+                finals.append(final["achieved_goal"])
+        scores = {
             "success_rate": sum(successes) / len(successes),
             "mean_final_distance": sum(distances) / len(distances),
         }
+        if self.progress is not None:
+            scores["mean_final_progress"] = self.progress(torch.stack(finals)).nanmean().item()
+        return scores
 
     def wall_clock(self) -> float:
         """Seconds of training so far, including time before a resume."""
@@ -669,11 +683,12 @@ class EvaluationHook(TrainerHookBase):
         row = {"env_steps": frames, **self.evaluate(), "wall_clock_s": self.wall_clock()}
         self.history.append(row)
         if self.table is not None:
-            self._trainer.logger.log_rows(self.table, [{field: row[field] for field in self.FIELDS}])
+            self._trainer.logger.log_rows(self.table, [{field: row[field] for field in self.fields}])
         logger.info("eval at %d steps: success %.2f", frames, row["success_rate"])
         if self.reached_stop():
             self._trainer.request_stop(f"success rate {row['success_rate']:.2f} at {frames} env steps")
-        return {"eval/success_rate": row["success_rate"], "eval/mean_final_distance": row["mean_final_distance"], "log_pbar": True}
+        scalars = {f"eval/{field}": row[field] for field in self.fields[1:] if field != "wall_clock_s"}
+        return {**scalars, "log_pbar": True}
 
     def reached_stop(self) -> bool:
         """Whether ``stop_margin_steps`` have passed since an evaluation reached ``stop_at_success``."""

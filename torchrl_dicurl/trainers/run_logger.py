@@ -82,6 +82,21 @@ class RunLogger(Logger):
     def log_rows(self, table: str, rows: Sequence[Mapping[str, Any]]) -> None:
         """Appends ``rows`` to ``table`` (the header comes from the first row ever written).
 
+        A row with a column the file lacks (a run resumed by a version that reports more) adds
+        it at the end of the header: the earlier rows get an empty cell there, so no value
+        lands under another column's name.
+
+        Examples:
+            >>> import tempfile
+            >>> from torchrl.record.loggers import CSVLogger
+            >>> logger = RunLogger(CSVLogger("logs", log_dir=tempfile.mkdtemp()), tempfile.mkdtemp())
+            >>> logger.log_rows("metrics", [{"env_steps": 1000, "success_rate": 0.5}])
+            >>> logger.log_rows("metrics", [{"env_steps": 2000, "success_rate": 1.0, "progress": 0.9}])
+            >>> print(logger.table_path("metrics").read_text().strip())
+            env_steps,success_rate,progress
+            1000,0.5,
+            2000,1.0,0.9
+
         Raises:
             RunDirError: the table's file, written before by this logger, is gone (the run's
                 folder was deleted or emptied under it: appending would leave a table that
@@ -94,12 +109,30 @@ class RunLogger(Logger):
         if new_file and self._rows_in_file.get(table):
             raise RunDirError(f"{path} held {self._rows_in_file[table]} rows and is gone: the run's folder was "
                               "changed while it trained; its tables and checkpoints can no longer be trusted")
+        fields = list(rows[0])
+        if not new_file:
+            fields = self._widen(path, fields)
         with path.open("a", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer = csv.DictWriter(f, fieldnames=fields, restval="")
             if new_file:
                 writer.writeheader()
             writer.writerows(rows)
         self._rows_in_file[table] = self._rows_in_file.get(table, 0) + len(rows)
+
+    @staticmethod
+    def _widen(path: Path, fields: list[str]) -> list[str]:
+        """The file's header, with the columns of ``fields`` it lacks added (and written) at its end."""
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            header = list(reader.fieldnames or [])
+            added = [name for name in fields if name not in header]
+            rows = list(reader) if added else []
+        if added:
+            with path.open("w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=header + added, restval="")
+                writer.writeheader()
+                writer.writerows(rows)
+        return header + added
 
     def truncate(self, table: str, keep: Callable[[dict[str, str]], bool]) -> None:
         """Rewrites ``table`` with only the rows ``keep`` accepts (a resumed run: the rows a
