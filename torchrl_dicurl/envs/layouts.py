@@ -22,10 +22,10 @@ import numpy as np
 
 __all__ = [
     "AGENT_RADIUS",
-    "PATH_SUBCELLS",
     "MAZES",
     "MazeSpec",
     "N_MAZE",
+    "PATH_SUBCELLS",
     "SPIRAL_MAZE",
     "U_MAZE",
     "get_maze",

@@ -654,7 +654,8 @@ class EvaluationHook(TrainerHookBase):
 
     @torch.no_grad()
     def evaluate(self) -> dict[str, float]:
-        """Runs ``episodes`` deterministic rollouts and returns success rate and distance."""
+        """Runs ``episodes`` deterministic rollouts and returns their success rate, mean final
+        distance to the goal and, with ``progress``, mean final progress."""
         successes, distances, finals = [], [], []
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             for episode in rollout_episodes(self.env, self.policy, self.episodes, self.max_steps):
