@@ -121,7 +121,7 @@ def test_table_command_writes_markdown_csv_and_figure(grid, tmp_path, capsys):
     assert se.main(["table", str(grid), "--out", str(out)]) == 0
     names = {Path(line).name for line in capsys.readouterr().out.split()}
     assert names == {"sample_efficiency.md", "table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv",
-                     "honest_steps.csv", "per_seed.csv", "success_curves.png"}
+                     "honest_steps.csv", "per_seed.csv", "curriculum_progress.csv", "success_curves.png"}
     text = (out / "sample_efficiency.md").read_text()
     assert "## Table 2" in text and "## Table 4 (Supp. C)" in text and "![success curves](success_curves.png)" in text
     assert "## Every run counted (the honest protocol)" in text
