@@ -161,9 +161,10 @@ def curriculum_progress(maze: Any, episodes: dict[str, np.ndarray], windows: int
     progress = get_maze(maze).path_progress(episodes["goals"])
     edges = np.linspace(0.0, steps.max() if len(steps) else 0.0, windows + 1)
     which = np.clip(np.searchsorted(edges, steps, side="left") - 1, 0, windows - 1)
+    walled = np.isnan(progress)
     table: dict[str, list[float]] = {k: [] for k in ("episodes", "median", "farthest_reached", "reached", "in_wall")}
     for w in range(windows):
-        here, walled = which == w, np.isnan(progress)
+        here = which == w
         table["episodes"].append(here.sum())
         table["median"].append(np.median(progress[here & ~walled]) if (here & ~walled).any() else np.nan)
         reached = progress[here & success & ~walled]
