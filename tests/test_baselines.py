@@ -591,6 +591,35 @@ def test_vds_learns_td_values_and_scores_candidates_in_the_maze_recipe(tiny_conf
     assert again.optimizer.state_dict()["state"]
 
 
+def test_vds_td_targets_stop_where_a_stored_transition_reaches_its_goal(monkeypatch):
+    """Residual goals store no termination; VDS's ensemble must still stop bootstrapping where
+    the goal is reached (the maze's rule): on transitions that all reach their goal with reward
+    -1, every member's Q goes to -1, not to the bootstrapped -1 / (1 - gamma) = -10."""
+    from tensordict import TensorDict
+
+    from torchrl_dicurl.curriculum.contract import RefreshContext
+    from torchrl_dicurl.curriculum.teachers import vds
+    from torchrl_dicurl.data import make_her_replay_buffer
+
+    torch.manual_seed(0)
+    n = 256
+    never = torch.zeros(n, 1, dtype=torch.bool)
+    data = TensorDict({
+        "observation": torch.randn(n, 2), "desired_goal": torch.zeros(n, 2), "action": torch.zeros(n, 2),
+        "next": {"observation": torch.randn(n, 2), "achieved_goal": 0.1 * torch.rand(n, 2),
+                 "reward": -torch.ones(n, 1), "done": never, "terminated": never, "truncated": never},
+    }, [n])
+    rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=n, success_distance=0.5)
+    rb.extend(data)
+    monkeypatch.setattr(vds, "agent_action", lambda loss, obs, goal, random_action: torch.zeros(len(obs), 2))
+    ctx = RefreshContext(rb, pool=None, desired_goal_sampler=lambda k: torch.zeros(k, 2))
+    teacher = VDSGoalProposer([-1.0, -1.0], [1.0, 1.0], obs_dim=2, action_dim=2, gamma=0.9, batch_size=64, lr=3e-3,
+                              epochs=1, batches=300)
+    teacher._train(ctx)
+    q = teacher.q_values(data["observation"], data["desired_goal"], data["action"])
+    assert q.mean().item() == pytest.approx(-1.0, abs=0.3), q.mean()
+
+
 def test_vds_refuses_an_ensemble_of_one():
     with pytest.raises(ValueError, match="members must be >= 2"):
         VDSGoalProposer([0.0, 0.0], [1.0, 1.0], obs_dim=2, action_dim=2, members=1)

@@ -56,6 +56,34 @@ def test_her_buffer_terminates_transitions_that_reach_their_relabelled_goal():
             assert torch.equal(batch["next", "done"], reached | batch["next", "truncated"])
 
 
+def test_sample_stored_applies_the_buffers_success_rule_only_when_asked():
+    """Residual goals store terminated=False all along; a TD learner on stored transitions asks
+    for the task's rule, which the stored (unrelabelled) goals then follow."""
+    from torchrl_dicurl.data.her import sample_stored
+
+    n = 20
+    reached = torch.zeros(n, 1, dtype=torch.bool)
+    reached[::2] = True  # every other transition ends on its goal
+    data = TensorDict({
+        "observation": torch.randn(n, 6), "achieved_goal": torch.zeros(n, 2),
+        "desired_goal": torch.where(reached, 0.2, 3.0).expand(n, 2).clone(),
+        "next": {"achieved_goal": torch.zeros(n, 2), "reward": torch.zeros(n, 1),
+                 "done": torch.zeros(n, 1, dtype=torch.bool), "terminated": torch.zeros(n, 1, dtype=torch.bool),
+                 "truncated": torch.zeros(n, 1, dtype=torch.bool)},
+    }, [n])
+    rb = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=n, success_distance=0.5)
+    rb.extend(data)
+    as_stored = sample_stored(rb, 200)
+    assert not as_stored["next", "terminated"].any()
+    ruled = sample_stored(rb, 200, terminate_on_success=True)
+    expected = (ruled["next", "achieved_goal"] - ruled["desired_goal"]).norm(dim=-1, keepdim=True) <= 0.5
+    assert expected.any() and not expected.all()
+    assert torch.equal(ruled["next", "terminated"], expected) and torch.equal(ruled["next", "done"], expected)
+    no_rule = make_her_replay_buffer(lambda td: td["next", "reward"], capacity=n)
+    no_rule.extend(data)
+    assert not sample_stored(no_rule, 50, terminate_on_success=True)["next", "terminated"].any()
+
+
 def test_her_strategy_episode_also_relabels_with_goals_reached_before_the_step():
     n = 100  # episodes of 10 steps along the x axis: a goal behind a step has a smaller x
     x = torch.arange(n, dtype=torch.float32)

@@ -70,9 +70,11 @@ class RefreshContext:
     episodes: int = 0
     refreshes: int = 0
 
-    def sample_stored(self, batch_size: int):
-        """Transitions as stored: no HER relabelling, no reward transform (Eq. 10's data)."""
-        return sample_stored(self.replay_buffer, batch_size)
+    def sample_stored(self, batch_size: int, *, terminate_on_success: bool = False):
+        """Transitions as stored: no HER relabelling, no reward transform (Eq. 10's data); with
+        ``terminate_on_success``, terminated where the goal is reached, as the agent's samples are
+        (:func:`~torchrl_dicurl.data.her.sample_stored`)."""
+        return sample_stored(self.replay_buffer, batch_size, terminate_on_success=terminate_on_success)
 
     def desired_goals(self, n: int) -> Tensor:
         """``(n, d)`` float32 desired goals."""

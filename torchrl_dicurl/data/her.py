@@ -285,11 +285,19 @@ def stored_reward(data: TensorDictBase) -> torch.Tensor:
     return data.get(("next", "reward"))
 
 
-def sample_stored(replay_buffer: ReplayBuffer, batch_size: int) -> TensorDictBase:
+def sample_stored(replay_buffer: ReplayBuffer, batch_size: int, *, terminate_on_success: bool = False) -> TensorDictBase:
     """Uniform transitions straight from storage: no HER relabelling, no reward transform.
 
     The diffusion loss (Eq. 10) models the states and goals the agent actually visited,
     so it must see stored achieved goals, not relabelled ones.
+
+    Args:
+        replay_buffer: the agent's buffer.
+        batch_size: transitions to draw.
+        terminate_on_success: where the buffer re-derives termination on success
+            (``GoalReplayBuffer(success_distance=...)``), do so here too. Episodes that go on past
+            their goal (residual goals) store ``terminated=False`` throughout, so a TD learner on
+            the stored transitions needs the task's rule, as the agent's own samples get it.
 
     Examples:
         >>> batch = sample_stored(replay_buffer, 700)  # doctest: +SKIP
@@ -298,4 +306,8 @@ def sample_stored(replay_buffer: ReplayBuffer, batch_size: int) -> TensorDictBas
     if not len(storage):
         raise RuntimeError("sample_stored: the replay buffer is empty")
     index = torch.randint(len(storage), (batch_size,))
-    return storage[index]
+    batch = storage[index]
+    distance = getattr(replay_buffer, "success_distance", None)
+    if terminate_on_success and distance is not None:
+        _terminate_on_success(batch, replay_buffer.achieved_goal_key, replay_buffer.goal_key, distance)
+    return batch

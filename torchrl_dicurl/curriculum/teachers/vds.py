@@ -16,8 +16,9 @@ sets them out. Every ``refresh_every`` episodes:
    candidates if every disagreement is 0).
 
 The reference trains on its own 50,000-transition buffer; here the mini-batches come from the
-agent's replay buffer (``RefreshContext.sample_stored``). Inputs are standardised with the
-statistics of the first training batch.
+agent's replay buffer (``RefreshContext.sample_stored``), terminated where their goal is reached
+(the maze's rule: episodes with residual goals go on past it and store no termination). Inputs
+are standardised with the statistics of the first training batch.
 """
 from __future__ import annotations
 
@@ -181,7 +182,7 @@ class VDSGoalProposer(GoalProposer):
             return t.reshape(members, self.batch_size, *t.shape[1:])
 
         for step in range(self.epochs * self.batches):
-            batch = ctx.sample_stored(members * self.batch_size).to(self.candidates.device)
+            batch = ctx.sample_stored(members * self.batch_size, terminate_on_success=True).to(self.candidates.device)
             obs, goal = batch["observation"].float(), batch["desired_goal"].float()
             action, next_obs = batch["action"].float(), batch["next", "observation"].float()
             if int(self.refreshes) == 0 and step == 0:
