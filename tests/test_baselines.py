@@ -363,6 +363,26 @@ def test_plr_a_reused_slot_counts_as_a_new_goal():
     assert int(teacher.size) == 2 and teacher.goals[1].tolist() == [7.0, 7.0]
 
 
+def test_plr_scores_and_trains_on_the_steps_up_to_the_first_success_only():
+    """With residual goals an episode goes on past its goal; PLR reads it as the reference's
+    episode that ends there: with V(s_t) = -t, a new goal reached at step 2 of 10 scores
+    mean_t max(R + t, 0) over t = 0..2, and only those 3 steps wait for V's training."""
+
+    class MinusStep(torch.nn.Module):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return -x[..., :1]  # the observation is the step index
+
+    teacher = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2)
+    teacher.value = MinusStep()
+    teacher.update(plr_feedback(torch.tensor([[1.0, 1.0], [2.0, 2.0]]), torch.full((2,), -1), torch.tensor([2, 10])))
+    reached = -(1 - 0.99**2) / 0.01
+    failed = -(1 - 0.99**10) / 0.01
+    assert float(teacher.scores[0]) == pytest.approx(sum(max(reached + t, 0) for t in range(3)) / 3, abs=1e-4)
+    assert float(teacher.scores[1]) == pytest.approx(sum(max(failed + t, 0) for t in range(10)) / 10, abs=1e-4)
+    inputs, targets = teacher._waiting[0]
+    assert len(inputs) == 3 + 10 and targets[:3].tolist() == pytest.approx([reached, -1.0, 0.0], abs=1e-4)
+
+
 def test_plr_replays_buffer_goals_at_the_replay_rate():
     torch.manual_seed(0)
     teacher = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2)
@@ -395,8 +415,8 @@ def test_plr_value_network_learns_the_sparse_returns_to_go():
 def test_plr_state_dict_round_trip():
     torch.manual_seed(0)
     teacher = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2, value_every=30)
-    for i in range(3):  # 20 steps each: a training at the second, the third's waiting
-        teacher.update(plr_feedback(torch.rand(2, 2) * 10, torch.full((2,), -1), torch.tensor([i, 10])))
+    for i in range(3):  # two failed episodes, 20 steps each: a training at the second, the third's waiting
+        teacher.update(plr_feedback(torch.rand(2, 2) * 10, torch.full((2,), -1), torch.tensor([10 + i, 10])))
     again = PLRGoalProposer([0.0, 0.0], [10.0, 10.0], obs_dim=2, value_every=30)
     again.load_state_dict(teacher.state_dict())
     torch.testing.assert_close(again.replay_probabilities(), teacher.replay_probabilities())

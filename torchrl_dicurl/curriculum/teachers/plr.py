@@ -10,7 +10,7 @@ form of the CURROT repository's port, as ``../shared/BASELINES.md`` section 4.7 
    ``P_S ∝ (1 / rank_i)^(1 / beta)`` (rank 1: the highest score) and ``P_C ∝ C_i``; otherwise a
    new goal is drawn uniformly in the goal box;
 3. after the episode, with ``R`` its discounted return and ``V(s_t)`` the value of each of its
-   states: a replayed goal gets ``R_max,i <- max(R_max,i, R)`` and
+   states up to its first success (where the reference's episodes end): a replayed goal gets ``R_max,i <- max(R_max,i, R)`` and
    ``S_i = mean_t max(R_max,i - V(s_t), 0)``; a new goal's ``S = mean_t max(R - V(s_t), 0)``
    enters the buffer if it has room, or replaces the lowest score if ``S`` is larger;
 4. every feedback event adds 1 to all staleness counters and zeroes the updated slot's.
@@ -173,7 +173,7 @@ class PLRGoalProposer(GoalProposer):
         device = self.goals.device
         observations, goals = feedback.observations.to(device), feedback.goals.to(device).float()
         inputs = torch.cat([observations, goals[:, None].expand(-1, observations.shape[1], -1)], dim=-1)
-        steps = torch.arange(observations.shape[1], device=device) < feedback.lengths.to(device)[:, None]
+        steps = torch.arange(observations.shape[1], device=device) < _scored_steps(feedback).to(device)[:, None]
         with torch.no_grad():
             values = self.value(inputs).squeeze(-1)
         for i in range(len(feedback)):
@@ -238,3 +238,11 @@ class PLRGoalProposer(GoalProposer):
     def set_extra_state(self, state: dict[str, Any]) -> None:
         self.value_optimizer.load_state_dict(state["value_optimizer"])
         self._waiting = list(state["waiting"])
+
+
+def _scored_steps(feedback: EpisodeFeedback) -> Tensor:
+    """``(n,)`` steps of each episode that PLR scores and trains ``V`` on: up to and including
+    the first success. The reference's episodes end there; with residual goals they go on, and
+    the later steps (the goal reached, the agent gone on elsewhere) would dilute the score and
+    teach ``V`` a return of 0 far from the goal."""
+    return torch.minimum(feedback.lengths, (-feedback.returns).long() + 1)
