@@ -111,6 +111,28 @@ def test_alp_is_the_absolute_return_change_at_the_nearest_earlier_goal():
     assert alps[7].item() == pytest.approx(35.0)  # nearest (9, 9): |-5 - -40|, a drop counts as much as a rise
 
 
+def test_alp_is_measured_at_the_nearest_earlier_goal_in_goal_space_not_in_the_unit_box():
+    """In a 10 x 100 box, (5, 0) is nearer (0, 0) (5 away) than (5, 20) (20 away), though
+    (5, 20) is nearer in the box scaled to [0, 1]^2."""
+    teacher = ALPGMMGoalProposer([0.0, 0.0], [10.0, 100.0], fit_every=1000)
+    goals = torch.tensor([[0.0, 0.0], [5.0, 20.0], [10.0, 100.0], [10.0, 90.0], [0.0, 100.0], [0.0, 90.0], [5.0, 0.0]])
+    teacher.update(feedback(goals, torch.tensor([-10.0, -40.0, -1.0, -1.0, -1.0, -1.0, -50.0])))
+    assert teacher.alps[6].item() == pytest.approx(40.0)  # |-50 - -10|, not |-50 - -40|
+
+
+def test_alp_gmm_without_any_progress_samples_every_component_alike():
+    """All ALPs 0 at a fit (every episode failed alike): goals come from the mixture, each component
+    alike, as the reference's proportional choice does, so they stay where goals were tried."""
+    torch.manual_seed(0)
+    teacher = ALPGMMGoalProposer([0.0, 0.0], [10.0, 10.0], fit_every=100, uniform_prob=0.2)
+    teacher.update(feedback(2.0 * torch.rand(100, 2), torch.full((100,), -50.0)))
+    assert int(teacher.fits) == 1 and float(teacher.alps[:100].abs().sum()) == 0.0
+    weights = teacher.weights[teacher.weights > 0]
+    torch.testing.assert_close(weights, torch.full_like(weights, 1.0 / len(weights)))
+    share = (teacher.propose(torch.zeros(4000, 2)) <= 2.5).all(-1).float().mean()
+    assert share > 0.75  # 0.8 from the mixture (near [0, 2]^2), 0.2 uniform (1/16 of them inside)
+
+
 @pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])
 def test_alp_gmm_trains_in_both_recipes(tiny_config, script):
     """method=alp_gmm: every finished episode reaches the teacher, whose fit follows."""

@@ -133,7 +133,8 @@ class ALPGMMGoalProposer(GoalProposer):
         alp = torch.zeros(())
         if n >= MIN_EPISODES_FOR_ALP:
             slots = torch.arange(n - past, n) % len(self.goals)
-            nearest = slots[(self.goals[slots] - goal).norm(dim=-1).argmin()]
+            # nearest in the goal space itself (the reference's KD-tree), not in the unit box
+            nearest = slots[((self.goals[slots] - goal) * self.goal_width).norm(dim=-1).argmin()]
             alp = (ret - self.returns[nearest]).abs()
         slot = n % len(self.goals)
         self.goals[slot], self.returns[slot], self.alps[slot] = goal, ret, alp
@@ -157,7 +158,8 @@ class ALPGMMGoalProposer(GoalProposer):
         best = min(gmms, key=lambda g: g.aic(data))
         k = best.n_components
         mean_alp = np.clip(best.means_[:, -1], 0.0, None)
-        weights = mean_alp / mean_alp.sum() if mean_alp.sum() > 0 else np.zeros(k)
+        # no progress anywhere: every component alike (the reference's proportional_choice)
+        weights = mean_alp / mean_alp.sum() if mean_alp.sum() > 0 else np.full(k, 1.0 / k)
         covariances = torch.as_tensor(best.covariances_[:, :-1, :-1], dtype=torch.float64)
         self.weights.zero_()
         self.weights[:k] = torch.as_tensor(weights, dtype=torch.float32)
