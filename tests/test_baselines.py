@@ -942,6 +942,11 @@ def test_outpace_trains_its_classifier_every_3000_steps():
     assert int(teacher.classifier.fits) == 1
     teacher.refresh(OutpaceContext(trajectories, env_steps=5000))
     assert int(teacher.classifier.fits) == 2 and int(teacher.last_fit_step) == 5000
+    # refreshes come every 20 episodes, not on the 3,000 grid: a late fit keeps the grid's pace
+    teacher.refresh(OutpaceContext(trajectories, env_steps=9000))
+    assert int(teacher.classifier.fits) == 3 and int(teacher.last_fit_step) == 8000
+    teacher.refresh(OutpaceContext(trajectories, env_steps=11000))
+    assert int(teacher.classifier.fits) == 4
 
 
 def test_outpace_draws_again_where_the_goal_is_already_achieved():

@@ -24,8 +24,8 @@ the box, and draws again (up to 10 times) where the goal is already achieved at 
 decides and the temporal distance breaks ties, as in the reference.
 
 OUTPACE's residual random walk chooses each new residual goal among 10 candidates by ``p_NML``
-(:meth:`~OUTPACEGoalProposer.choose_residual_goal`); the recipes use it with
-``curriculum.residual_goal_choice=nml`` (by default every teacher's residual goals are one uniform
+(:meth:`~OUTPACEGoalProposer.choose_residual_goal`), with ``curriculum.residual_goal_choice=nml``
+(off by default and in the committed runs: every teacher's residual goals are then one uniform
 draw, so that teachers differ in their curriculum goals only). Not built: the 20 % share of
 random-walk transitions in SAC batches.
 """
@@ -100,7 +100,8 @@ class OUTPACEGoalProposer(PoolGoalProposer):
         positives: desired goals the classifier takes as positives (100).
         positive_noise: std of the noise on them (0.5).
         negatives: stored achieved goals it takes as negatives (512).
-        nml_every_steps: env steps between classifier trainings (3,000).
+        nml_every_steps: env steps between classifier trainings (3,000), on a grid from the first:
+            each comes at the first refresh past its step.
         first_epochs: epochs of its first training (3); later ones: 1.
         redraws: draws at reset before an already-achieved goal is kept (10).
         refresh_every: episodes between refreshes (20).
@@ -222,13 +223,17 @@ class OUTPACEGoalProposer(PoolGoalProposer):
 
     def _train_classifier(self, ctx: RefreshContext) -> dict[str, float]:
         first = not int(self.classifier.fits)
-        if not first and ctx.env_steps - int(self.last_fit_step) < self.nml_every_steps:
+        since = ctx.env_steps - int(self.last_fit_step)
+        if not first and since < self.nml_every_steps:
             return {}
         desired = ctx.desired_goals(self.n_positives)
         positives = desired + self.positive_noise * torch.randn_like(desired)
         negatives = ctx.sample_stored(self.n_negatives)[self.achieved_goal_key].reshape(-1, self.goal_dim)
         loss = self.classifier.fit(positives, negatives.float(), epochs=self.first_epochs if first else 1)
-        self.last_fit_step.fill_(ctx.env_steps)
+        # the fits keep to a grid of nml_every_steps from the first, though they can only come at
+        # a refresh (every 20 episodes): counted from each late fit instead, they would drift apart
+        on_grid = int(self.last_fit_step) + since // self.nml_every_steps * self.nml_every_steps
+        self.last_fit_step.fill_(ctx.env_steps if first else on_grid)
         # How well the fitted classifier separates its own training set, logged at every fit: a
         # p_NML near 0.5 on both means it cannot tell visited goals from desired ones.
         return {"curriculum/outpace_meta_nml_loss": loss,
