@@ -777,8 +777,8 @@ def test_gradient_refuses_bad_settings(kwargs, message):
 
 @pytest.mark.parametrize("script", ["train_dicurl", "train_fetch"])
 def test_gradient_trains_in_both_recipes(tiny_config, script):
-    """method=gradient: the source is where the task starts, the target its desired goals, and
-    the training episodes reach the stage test."""
+    """method=gradient: the source is where the task starts, the target its desired goals (in a
+    maze N(goal, I), as the reference's clouds), and the training episodes reach the stage test."""
     from torchrl_dicurl.trainers import build_run
 
     run = build_run(tiny_config("method=gradient", "total_steps=300", script=script))
@@ -787,7 +787,11 @@ def test_gradient_trains_in_both_recipes(tiny_config, script):
     from torchrl_dicurl.envs import gym_envs
 
     desired = torch.as_tensor(gym_envs(run.eval_env)[0].sample_desired_goals(2000), dtype=torch.float32)
-    assert (torch.cdist(teacher.pair_ends, desired).min(-1).values < 0.1).all()  # the target: desired goals
+    if script == "train_fetch":
+        assert (torch.cdist(teacher.pair_ends, desired).min(-1).values < 0.1).all()  # the target: desired goals
+    else:  # one goal, (0, 8): its cloud N(goal, I), clipped to the box
+        assert (teacher.pair_ends.mean(0) - desired.mean(0)).norm() < 0.5
+        assert teacher.pair_ends.std(0).min() > 0.6
     assert (teacher.pair_starts.mean(0) - teacher.pair_ends.mean(0)).norm() > 0.1
     teacher.test_every, teacher.return_threshold = 1, -2.0  # every episode passes
     teacher._test_returns = torch.zeros(1)

@@ -294,8 +294,12 @@ def _currot_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | Non
 
 
 def _gradient_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
-    """GRADIENT with its repository's defaults, from ``N(start, I)`` to the task's desired goals."""
+    """GRADIENT with its repository's defaults: in a maze from ``N(start, I)`` to ``N(goal, I)`` (its
+    U-maze clouds; one desired goal would make every stage's cloud shrink onto it), on Fetch from
+    the object's starts to the desired goals."""
     source, target = _easy_goals(task, GRADIENT_POINTS, "normal"), task.desired_goals(GRADIENT_POINTS)
+    if getattr(task.gym, "maze", None) is not None:
+        target = target + torch.as_tensor(task.gym.np_random.normal(0.0, 1.0, size=tuple(target.shape)), dtype=target.dtype)
     return GRADIENTGoalProposer(*curriculum_goal_box(task.gym), source, target)
 
 
