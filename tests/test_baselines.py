@@ -277,6 +277,15 @@ def test_currot_success_buffer_waits_for_delta_then_keeps_successes():
     assert teacher.success_perf[: int(teacher.success_size)].min() == 1.0  # the success replaced the last failure
 
 
+def test_currot_success_buffer_median_of_an_even_count_is_the_middle_twos_mean():
+    """A buffer of one success and one failure has median 0.5, so a new failure stays out."""
+    teacher = CURROTGoalProposer([-2.0, -2.0], [10.0, 10.0], start_particles(10), delta=0.8)
+    goals = torch.arange(2.0)[:, None].repeat(1, 2)
+    teacher._update_success_buffer(goals, torch.tensor([1.0, 0.0]), goals)
+    teacher._update_success_buffer(goals, torch.tensor([0.0, 1.0]), goals)
+    assert int(teacher.success_size) == 3 and teacher.success_perf[:3].tolist() == [1.0, 1.0, 0.0]
+
+
 def test_currot_state_dict_round_trip_keeps_pending_episodes():
     torch.manual_seed(0)
     teacher = CURROTGoalProposer([-2.0, -2.0], [10.0, 10.0], start_particles(), ball_samples=20)

@@ -223,11 +223,11 @@ class CURROTGoalProposer(GoalProposer):
     def _update_success_buffer(self, goals: Tensor, perf: Tensor, targets: Tensor) -> None:
         size = int(self.success_size)
         if not bool(self.delta_reached):
-            keep = perf >= self.success_perf[:size].median() if size else torch.ones_like(perf, dtype=torch.bool)
+            keep = perf >= _median(self.success_perf[:size]) if size else torch.ones_like(perf, dtype=torch.bool)
             self._set_success_buffer(torch.cat([self.success_goals[:size], goals[keep]]),
                                      torch.cat([self.success_perf[:size], perf[keep]]))
             size = int(self.success_size)
-            self.delta_reached.fill_(bool(self.success_perf[:size].median() > self.delta))
+            self.delta_reached.fill_(bool(_median(self.success_perf[:size]) > self.delta))
             return
         self._remember_failures(goals[perf < self.delta])
         self._add_successes(goals[perf >= self.delta], perf[perf >= self.delta], targets)
@@ -326,3 +326,9 @@ class CURROTGoalProposer(GoalProposer):
 
     def set_extra_state(self, state: dict[str, Any]) -> None:
         self._pending = [(g.clone(), p.clone()) for g, p in state["pending"]]
+
+
+def _median(values: Tensor) -> Tensor:
+    """The median as numpy takes it, the mean of the middle two of an even count
+    (``Tensor.median`` takes the lower: on 0/1 successes half and half, 0 rather than 0.5)."""
+    return values.quantile(0.5)
