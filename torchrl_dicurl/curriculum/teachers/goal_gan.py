@@ -21,8 +21,10 @@ doubled, so, as the reference's ``StateGAN``, it covers twice the box, clipped a
 Pool goals are handed out exactly (the noise is drawn with the pool) with their slot as the
 goal id, so an episode's result is credited to its goal by id; unlike the reference, which
 repeats a goal ``n_rollouts`` times in a row, slots are picked at random (ParallelEnv workers
-share the pool, not a queue). The label is the episode's success at any step (the maze and
-Fetch recipes end an episode at its goal, where that is the reference's final success).
+share the pool, not a queue), so a training's 200 labels take about 1,400 pool episodes (1,700
+with ``p_old``) against the reference's 800 (1,000). The label is the episode's success at any
+step: the reference's episodes end at their goal, so its final success is that (the maze
+recipe's residual goals let an episode go on past it).
 """
 from __future__ import annotations
 

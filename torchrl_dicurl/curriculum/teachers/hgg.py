@@ -38,8 +38,9 @@ class HGGGoalProposer(PoolGoalProposer):
         L: Lipschitz constant of the value term (HGG: 5).
         gamma: the agent's discount (0.98 on Fetch).
         max_distance: ``D``, the largest initial distance between achieved and desired goals.
-        noise_std: std of the noise added to picked goals. Defaults to 0 (HGG's goals are
-            used as selected).
+        noise_std: std of the noise added to picked goals, in every dimension. Defaults to 0:
+            HGG's code adds ``N(0, delta^2)`` (delta the success radius) to x and y on Fetch,
+            which is not built here (``docs/fetch.md``).
         solver: see :func:`~torchrl_dicurl.curriculum.min_cost_matching`.
         n_desired_goals: ``K``, tasks matched per refresh (HGG: 50).
         capacity: most goals the pool holds (at least ``K``).
