@@ -285,7 +285,9 @@ def stored_reward(data: TensorDictBase) -> torch.Tensor:
     return data.get(("next", "reward"))
 
 
-def sample_stored(replay_buffer: ReplayBuffer, batch_size: int, *, terminate_on_success: bool = False) -> TensorDictBase:
+def sample_stored(
+    replay_buffer: ReplayBuffer, batch_size: int, *, terminate_on_success: bool = False
+) -> TensorDictBase:
     """Uniform transitions straight from storage: no HER relabelling, no reward transform.
 
     The diffusion loss (Eq. 10) models the states and goals the agent actually visited,

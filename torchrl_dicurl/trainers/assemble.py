@@ -299,7 +299,8 @@ def _gradient_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | N
     the object's starts to the desired goals."""
     source, target = _easy_goals(task, GRADIENT_POINTS, "normal"), task.desired_goals(GRADIENT_POINTS)
     if getattr(task.gym, "maze", None) is not None:
-        target = target + torch.as_tensor(task.gym.np_random.normal(0.0, 1.0, size=tuple(target.shape)), dtype=target.dtype)
+        noise = task.gym.np_random.normal(0.0, 1.0, size=tuple(target.shape))
+        target = target + torch.as_tensor(noise, dtype=target.dtype)
     return GRADIENTGoalProposer(*curriculum_goal_box(task.gym), source, target)
 
 

@@ -10,9 +10,10 @@ form of the CURROT repository's port, as ``../shared/BASELINES.md`` section 4.7 
    ``P_S ∝ (1 / rank_i)^(1 / beta)`` (rank 1: the highest score) and ``P_C ∝ C_i``; otherwise a
    new goal is drawn uniformly in the goal box;
 3. after the episode, with ``R`` its discounted return and ``V(s_t)`` the value of each of its
-   states up to its first success (where the reference's episodes end): a replayed goal gets ``R_max,i <- max(R_max,i, R)`` and
-   ``S_i = mean_t max(R_max,i - V(s_t), 0)``; a new goal's ``S = mean_t max(R - V(s_t), 0)``
-   enters the buffer if it has room, or replaces the lowest score if ``S`` is larger;
+   states up to its first success (where the reference's episodes end): a replayed goal gets
+   ``R_max,i <- max(R_max,i, R)`` and ``S_i = mean_t max(R_max,i - V(s_t), 0)``; a new goal's
+   ``S = mean_t max(R - V(s_t), 0)`` enters the buffer if it has room, or replaces the lowest
+   score if ``S`` is larger;
 4. every feedback event adds 1 to all staleness counters and zeroes the updated slot's.
 
 ``V`` is the teacher's own value network on ``[observation, goal]`` (3 x 128 ReLU, Adam 3e-4),
@@ -173,7 +174,8 @@ class PLRGoalProposer(GoalProposer):
         device = self.goals.device
         observations, goals = feedback.observations.to(device), feedback.goals.to(device).float()
         inputs = torch.cat([observations, goals[:, None].expand(-1, observations.shape[1], -1)], dim=-1)
-        steps = torch.arange(observations.shape[1], device=device) < _scored_steps(feedback).to(device)[:, None]
+        scored = _scored_steps(feedback).to(device)
+        steps = torch.arange(observations.shape[1], device=device) < scored[:, None]
         with torch.no_grad():
             values = self.value(inputs).squeeze(-1)
         for i in range(len(feedback)):

@@ -182,7 +182,8 @@ class VDSGoalProposer(GoalProposer):
             return t.reshape(members, self.batch_size, *t.shape[1:])
 
         for step in range(self.epochs * self.batches):
-            batch = ctx.sample_stored(members * self.batch_size, terminate_on_success=True).to(self.candidates.device)
+            batch = ctx.sample_stored(members * self.batch_size, terminate_on_success=True)
+            batch = batch.to(self.candidates.device)
             obs, goal = batch["observation"].float(), batch["desired_goal"].float()
             action, next_obs = batch["action"].float(), batch["next", "observation"].float()
             if int(self.refreshes) == 0 and step == 0:
