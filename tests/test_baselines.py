@@ -664,11 +664,22 @@ def test_vds_td_targets_stop_where_a_stored_transition_reaches_its_goal(monkeypa
     rb.extend(data)
     monkeypatch.setattr(vds, "agent_action", lambda loss, obs, goal, random_action: torch.zeros(len(obs), 2))
     ctx = RefreshContext(rb, pool=None, desired_goal_sampler=lambda k: torch.zeros(k, 2))
-    teacher = VDSGoalProposer([-1.0, -1.0], [1.0, 1.0], obs_dim=2, action_dim=2, gamma=0.9, batch_size=64, lr=3e-3,
-                              epochs=1, batches=300)
+    teacher = VDSGoalProposer([-1.0, -1.0], [1.0, 1.0], obs_dim=2, action_dim=2, gamma=0.9, lr=3e-3,
+                              epochs=15, batches=20)  # 13 transitions a member: 256 / 20 + 1
     teacher._train(ctx)
     q = teacher.q_values(data["observation"], data["desired_goal"], data["action"])
     assert q.mean().item() == pytest.approx(-1.0, abs=0.3), q.mean()
+
+
+def test_vds_mini_batch_grows_with_the_buffer_and_refreshes_every_10000_steps(tiny_config):
+    """The reference's per-member batch is its buffer's size / 80 + 1 (626 when its 50,000 are
+    full); its refresh comes every 10,000 env steps, 100 episodes of U's 100 steps, 50 of Spiral's 200."""
+    from torchrl_dicurl.trainers import build_run
+
+    teacher = VDSGoalProposer([0.0, 0.0], [1.0, 1.0], obs_dim=2, action_dim=2)
+    assert [teacher.member_batch(n) for n in (10, 8_000, 50_000, 1_000_000)] == [1, 101, 626, 626]
+    spiral = build_run(tiny_config("method=vds", "env=PointSpiralMaze")).proposer
+    assert spiral.refresh_every == 50
 
 
 def test_vds_refuses_an_ensemble_of_one():

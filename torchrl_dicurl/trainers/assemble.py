@@ -43,6 +43,7 @@ from torchrl_dicurl.curriculum import (
 )
 from torchrl_dicurl.curriculum.teachers.currot import CURROT_PARTICLES
 from torchrl_dicurl.curriculum.teachers.gradient import GRADIENT_POINTS
+from torchrl_dicurl.curriculum.teachers.vds import VDS_REFRESH_STEPS
 from torchrl_dicurl.data import EpisodeFeedbackTracker, TrajectoryPool, make_her_replay_buffer, stored_reward
 from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env, make_serial_env
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
@@ -315,10 +316,11 @@ def _goal_gan_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | N
 
 
 def _vds_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:
-    """VDS over the curriculum goal box, with the CURROT repository's maze settings."""
+    """VDS over the curriculum goal box, with the CURROT repository's maze settings: a refresh
+    every 10,000 env steps, counted in whole episodes (100 on U and N, 50 on Spiral's 200 steps)."""
     action_dim = task.env.action_spec.shape[-1]
     return VDSGoalProposer(*curriculum_goal_box(task.gym), obs_dim=task.obs_dim, action_dim=action_dim,
-                           gamma=cfg.agent.gamma)
+                           gamma=cfg.agent.gamma, refresh_every=max(1, VDS_REFRESH_STEPS // task.horizon))
 
 
 def _outpace_teacher(cfg: TrainConfig, task: Task, diffusion: GoalDiffusion | None) -> GoalProposer:

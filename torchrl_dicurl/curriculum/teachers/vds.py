@@ -34,7 +34,10 @@ from torchrl_dicurl.objectives.common import agent_action
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["EnsembleQ", "VDSGoalProposer"]
+__all__ = ["VDS_REFRESH_STEPS", "EnsembleQ", "VDSGoalProposer"]
+
+VDS_REFRESH_STEPS = 10_000
+"""Env steps between the reference's refreshes (the recipes divide it by the horizon)."""
 
 
 class EnsembleQ(nn.Module):
@@ -84,10 +87,11 @@ class VDSGoalProposer(GoalProposer):
         gamma: the TD discount (the agent's).
         lr: Adam's learning rate (5e-4).
         epochs, batches: training steps per refresh, ``epochs x batches`` (10 x 80).
-        batch_size: transitions per member per step (626: the reference's full buffer / 80).
+        batch_size: most transitions per member per step (626: the reference's full buffer of
+            50,000 / 80 + 1); below it, the reference's ``stored / batches + 1``.
         candidates: goals scored per refresh (1000).
         refresh_every: episodes between refreshes (100: the reference's 10,000 steps at the
-            maze's 100-step episodes).
+            maze's 100-step episodes; the recipes pass ``VDS_REFRESH_STEPS // horizon``).
 
     Examples:
         >>> import torch
@@ -155,8 +159,8 @@ class VDSGoalProposer(GoalProposer):
 
     # ------------------------------------------------------------------ refresh
     def ready(self, ctx: RefreshContext) -> bool:
-        """Once the replay buffer holds a mini-batch and an episode is pooled."""
-        return len(ctx.replay_buffer) >= self.batch_size and len(ctx.pool) > 0
+        """Once the replay buffer holds a transition and an episode is pooled."""
+        return len(ctx.replay_buffer) > 0 and len(ctx.pool) > 0
 
     def refresh(self, ctx: RefreshContext) -> dict[str, float]:
         """Trains the ensemble on stored transitions, then scores fresh candidates."""
@@ -175,14 +179,20 @@ class VDSGoalProposer(GoalProposer):
     def _inputs(self, observation: Tensor, goal: Tensor, action: Tensor) -> Tensor:
         return (torch.cat([observation, goal, action], dim=-1) - self.input_mean) / self.input_std
 
+    def member_batch(self, stored: int) -> int:
+        """Transitions per member per step with ``stored`` in the buffer: the reference's
+        ``stored / batches + 1`` (an epoch of ``batches`` steps covers its buffer), at most
+        ``batch_size``."""
+        return min(self.batch_size, stored // self.batches + 1)
+
     def _train(self, ctx: RefreshContext) -> float:
-        members = self.ensemble.members
+        members, size = self.ensemble.members, self.member_batch(len(ctx.replay_buffer))
 
         def per_member(t: Tensor) -> Tensor:
-            return t.reshape(members, self.batch_size, *t.shape[1:])
+            return t.reshape(members, size, *t.shape[1:])
 
         for step in range(self.epochs * self.batches):
-            batch = ctx.sample_stored(members * self.batch_size, terminate_on_success=True)
+            batch = ctx.sample_stored(members * size, terminate_on_success=True)
             batch = batch.to(self.candidates.device)
             obs, goal = batch["observation"].float(), batch["desired_goal"].float()
             action, next_obs = batch["action"].float(), batch["next", "observation"].float()
