@@ -959,7 +959,8 @@ def test_outpace_cost_weighs_the_temporal_distance_by_d_one_minus_gamma_over_l()
 
 def test_outpace_trains_its_classifier_every_3000_steps():
     torch.manual_seed(0)
-    teacher = outpace_teacher()
+    teacher = OUTPACEGoalProposer(2, goal_low=-10.0, goal_high=10.0, max_distance=8.0, distance_threshold=0.5,
+                                  classifier=MetaNMLClassifier(2, hidden_dim=16))  # the schedule, not the fit
     trajectories = [line([-6.0, 6.0])]
     teacher.refresh(OutpaceContext(trajectories, env_steps=2000))
     teacher.refresh(OutpaceContext(trajectories, env_steps=4000))
