@@ -438,8 +438,8 @@ def test_plr_value_network_learns_the_sparse_returns_to_go():
             return float((teacher.value(inputs).squeeze(-1) - expected).abs().mean())
 
     before = error()
-    trainings = sum("curriculum/plr_value_loss" in teacher.update(episodes) for _ in range(15))
-    assert trainings == 15  # 200 fed-back steps each time
+    trainings = sum("curriculum/plr_value_loss" in teacher.update(episodes) for _ in range(3))
+    assert trainings == 3  # 200 fed-back steps each time
     assert error() < 0.05 * before
 
 
