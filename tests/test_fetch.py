@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from gymnasium_robotics.envs.fetch.pick_and_place import MujocoFetchPickAndPlaceEnv
 from torchrl.checkpoint import Checkpoint
 from torchrl.collectors import Collector
 from torchrl.data import Unbounded
@@ -19,7 +20,9 @@ from torchrl.envs.utils import check_env_specs
 
 from torchrl_dicurl.curriculum import HGGGoalProposer, PassThroughGoalProposer, RefreshContext
 from torchrl_dicurl.envs import gym_envs, gym_unwrapped, make_env
-from torchrl_dicurl.envs.fetch import GOAL_CENTRE, GOAL_HALF_WIDTH, LIFT_HEIGHT, OBJECT_X_RANGE, OBJECT_Y_OFFSET
+from torchrl_dicurl.envs.fetch import (
+    GOAL_CENTRE, GOAL_HALF_WIDTH, LIFT_HEIGHT, OBJECT_X_RANGE, OBJECT_Y_OFFSET, FetchGoalAreaMixin,
+)
 from torchrl_dicurl.modules import AIMPotential, GoalDenoiser, GoalDiffusion, RunningNormalizer
 from torchrl_dicurl.objectives import AIMLoss, DiffusionGoalLoss
 from torchrl_dicurl.data import TrajectoryPool, make_her_replay_buffer, trajectory_energy
@@ -151,6 +154,58 @@ def test_bad_goals_give_clear_errors():
     assert pick.reset(options={"goal": [1.3, 1.0, z + 0.3]})["desired_goal"][2].item() == pytest.approx(z + 0.3)
     with pytest.raises(ValueError, match="outside the table"):
         pick.reset(options={"goal": [1.3, 1.5, z]})
+
+
+def _object_height_after(env, gripper_action: float, steps: int = 10) -> tuple[float, float]:
+    """The object's height above the table and its distance from the grip after ``steps`` steps
+    that raise the gripper with the given finger action."""
+    for _ in range(steps):
+        obs, *_ = env.step(np.array([0.0, 0.0, 0.5, gripper_action]))
+    grip = env.unwrapped._utils.get_site_xpos(env.unwrapped.model, env.unwrapped.data, "robot0:grip")
+    return obs["achieved_goal"][2] - env.unwrapped.height_offset, float(np.linalg.norm(obs["achieved_goal"] - grip))
+
+
+def test_a_grasped_start_holds_the_object_while_the_fingers_close():
+    env = gym.make("DiCuRLFetchPickAndPlace-v0", grasp_start=1.0)
+    obs, _ = env.reset(seed=0)
+    utils, model, data = env.unwrapped._utils, env.unwrapped.model, env.unwrapped.data
+    assert np.allclose(obs["achieved_goal"], utils.get_site_xpos(model, data, "robot0:grip"), atol=1e-6)
+    assert obs["achieved_goal"][2] - env.unwrapped.height_offset > 0.1  # where the gripper starts
+    height, from_grip = _object_height_after(env, gripper_action=-1.0)
+    assert height > 0.15 and from_grip < 0.01  # carried up with the gripper
+    env.reset(seed=0)
+    height, from_grip = _object_height_after(env, gripper_action=1.0)
+    assert height < 0.01 and from_grip > 0.1  # opened: it falls onto the table
+
+
+class _PickAndPlaceWithoutGraspStarts(FetchGoalAreaMixin, MujocoFetchPickAndPlaceEnv):
+    lift_goals = True
+
+
+def test_grasp_start_is_a_share_of_episodes_and_off_by_default():
+    before, off = _PickAndPlaceWithoutGraspStarts(), gym.make("DiCuRLFetchPickAndPlace-v0").unwrapped
+    half = gym.make("DiCuRLFetchPickAndPlace-v0", grasp_start=0.5)
+    before.reset(seed=3), off.reset(seed=3), half.reset(seed=3)
+    lifted = []
+    for _ in range(100):
+        a, b, c = before.reset()[0], off.reset()[0], half.reset()[0]
+        # off (the default): the same episodes as before the option, not even a random draw more
+        assert all(np.array_equal(a[key], b[key]) for key in a)
+        assert a["achieved_goal"][2] == pytest.approx(before.height_offset, abs=1e-3)
+        lifted.append(c["achieved_goal"][2] > half.unwrapped.height_offset + 0.05)
+    assert 0.35 < np.mean(lifted) < 0.65
+    with pytest.raises(ValueError, match=r"grasp_start must be in \[0, 1\]"):
+        gym.make("DiCuRLFetchPickAndPlace-v0", grasp_start=1.5)
+
+
+def test_grasp_start_reaches_the_training_env_only(fetch_config):
+    run = build_run(fetch_config("env=FetchPickAndPlace", "env.grasp_start=0.5"))
+    assert gym_unwrapped(run.train_env).grasp_start == 0.5
+    assert all(env.grasp_start == 0.0 for env in gym_envs(run.eval_env))  # the task's own starts
+    with pytest.raises(ValueError, match="env.grasp_start .* needs env=FetchPickAndPlace"):
+        fetch_config("env=FetchPush", "env.grasp_start=0.5")
+    with pytest.raises(ValueError, match=r"env.grasp_start must be in \[0, 1\]"):
+        fetch_config("env=FetchPickAndPlace", "env.grasp_start=-0.1")
 
 
 # --------------------------------------------------------------------------- parts

@@ -230,13 +230,54 @@ class FetchPushHardEnv(FetchGoalAreaMixin, MujocoFetchPushEnv):
 
 class FetchPickAndPlaceHardEnv(FetchGoalAreaMixin, MujocoFetchPickAndPlaceEnv):
     """FetchPickAndPlace-v4 with the harder goal area, goals lifted half of the time
-    (``DiCuRLFetchPickAndPlace-v0``). Arguments as :class:`FetchPushHardEnv`'s.
+    (``DiCuRLFetchPickAndPlace-v0``).
+
+    Args:
+        goal_area (str, optional): as :class:`FetchPushHardEnv`'s.
+        grasp_start (float, optional): the share of episodes that start with the object
+            held between the gripper's fingers, where the gripper starts (about 11 cm above
+            the table), instead of on the table. The HER paper started half of its
+            pick-and-place training episodes from a grasped state, an exploration aid that is
+            not part of the task: give it to a training env only. Defaults to ``0.0`` (every
+            episode starts on the table; no random draw is made for it).
+        **kwargs: go to gymnasium-robotics' ``MujocoFetchPickAndPlaceEnv``.
+
+    Raises:
+        ValueError: an unknown ``goal_area``, or ``grasp_start`` outside ``[0, 1]``.
 
     Examples:
         >>> env = FetchPickAndPlaceHardEnv()
         >>> goals = env.sample_desired_goals(1000)
         >>> bool((goals[:, 2] > env.height_offset + 1e-6).mean() > 0.4)  # about half lifted
         True
+        >>> held = FetchPickAndPlaceHardEnv(grasp_start=1.0)
+        >>> obs, _ = held.reset(seed=0)
+        >>> bool(obs["achieved_goal"][2] > held.height_offset + 0.05)  # the object starts up
+        True
     """
 
     lift_goals = True
+
+    def __init__(self, goal_area: str = "hard", grasp_start: float = 0.0, **kwargs: Any) -> None:
+        if not 0.0 <= grasp_start <= 1.0:
+            raise ValueError(f"grasp_start must be in [0, 1], got {grasp_start}")
+        self.grasp_start = grasp_start  # before super().__init__, which resets the sim
+        super().__init__(goal_area=goal_area, **kwargs)
+
+    def _reset_sim(self) -> bool:
+        super()._reset_sim()
+        if self.grasp_start > 0 and self.np_random.uniform() < self.grasp_start:
+            self._place_object_in_gripper()
+        return True
+
+    def _place_object_in_gripper(self) -> None:
+        # the object's centre at the grip site, each finger against one of its faces; the
+        # fingers hold it while the policy's gripper action closes them and drop it otherwise
+        model, data, utils = self.model, self.data, self._utils
+        object_qpos = utils.get_joint_qpos(model, data, "object0:joint")
+        object_qpos[:3] = utils.get_site_xpos(model, data, "robot0:grip")
+        utils.set_joint_qpos(model, data, "object0:joint", object_qpos)
+        half_width = float(model.geom_size[self._mujoco.mj_name2id(model, self._mujoco.mjtObj.mjOBJ_GEOM, "object0")][0])
+        for finger in ("robot0:l_gripper_finger_joint", "robot0:r_gripper_finger_joint"):
+            utils.set_joint_qpos(model, data, finger, half_width)
+        self._mujoco.mj_forward(model, data)

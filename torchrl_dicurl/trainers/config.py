@@ -79,6 +79,10 @@ class EnvConfig:
         terminate_on_success: the task ends an episode at its goal (the mazes; the replay
             buffer then re-derives termination for relabelled goals). Fetch tasks are
             continuing: only the time limit ends an episode.
+        grasp_start: FetchPickAndPlace only: the share of *training* episodes that start with
+            the object held in the gripper (:class:`~torchrl_dicurl.envs.fetch.FetchPickAndPlaceHardEnv`),
+            the HER paper's exploration aid, not the task's and not the DiCuRL authors'. The
+            evaluation env always starts on the table. Defaults to 0 (no grasped starts).
     """
 
     name: str = "PointUMaze"
@@ -86,6 +90,7 @@ class EnvConfig:
     goal_area: str = "hard"
     eval_success: str = "any"
     terminate_on_success: bool = True
+    grasp_start: float = 0.0
 
     @property
     def is_fetch(self) -> bool:
@@ -391,7 +396,7 @@ def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
 def _unit_interval(cfg: TrainConfig) -> dict[str, float]:
     a = cfg.agent
     return {"agent.gamma": a.gamma, "agent.tau": a.tau, "agent.polyak": a.polyak, "agent.her_ratio": a.her_ratio,
-            "agent.random_eps": a.random_eps, **({} if cfg.stop_at_success is None else
+            "agent.random_eps": a.random_eps, "env.grasp_start": cfg.env.grasp_start, **({} if cfg.stop_at_success is None else
                                                  {"stop_at_success": cfg.stop_at_success})}
 
 
@@ -449,6 +454,9 @@ def validate(cfg: TrainConfig) -> None:
         errors.append("curriculum.aim_train_goal=task fits the AIM towards the task goal only, so its reward for the "
                       "relabelled goals the agent trains on would mean nothing: use agent.reward=sparse (the Fetch "
                       "recipe) or curriculum.aim_train_goal=pursued")
+    if cfg.env.grasp_start > 0 and cfg.env.name != "FetchPickAndPlace":
+        errors.append(f"env.grasp_start starts episodes with the object in the gripper: it needs "
+                      f"env=FetchPickAndPlace, not env={cfg.env.name}")
     if "goal_area" in cfg.env.kwargs:  # the field names the task in summaries and tables
         errors.append("set env.goal_area, not env.kwargs.goal_area")
     if errors:

@@ -1,0 +1,138 @@
+"""How far along a maze a trained policy reaches: test success by the goal's place on the path.
+
+A run's evaluation asks only for the task's own goal, so while its success is 0 it says nothing
+about the goals short of it. This loads one checkpoint of a maze run and runs the same
+deterministic test episodes (from the task's start, the maze horizon, success when the goal is
+reached at any step) on goals drawn uniformly over the free space and grouped by
+:meth:`~torchrl_dicurl.envs.layouts.MazeSpec.path_progress` (0 at the start, 1 at the task's
+goal), and on the task's goal itself. Beside a run's curriculum (``curriculum_progress.csv``:
+how far along its training goals lie) it shows whether the policy reaches the goals it trained
+on, and where between those and the task's goal its reach ends.
+
+    python benchmarks/goal_reach_profile.py RUN_DIR/checkpoints/checkpoint-000000160000 \\
+        --run-config RUN_DIR/run.json --episodes 10 --out profile.json
+
+The checkpoint is read, never written: the run is rebuilt from its ``run.json`` in a temporary
+output dir.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchrl_dicurl.envs import gym_unwrapped, make_env
+from torchrl_dicurl.trainers import TrainConfig
+from torchrl_dicurl.trainers.assemble import Run, build_run
+from torchrl_dicurl.trainers.runner import load_checkpoint
+
+logger = logging.getLogger("goal_reach_profile")
+
+
+def rebuild_run(run_config: Path) -> Run:
+    """The run of ``run_config`` (its ``run.json``) built afresh in a temporary output dir."""
+    values = json.loads(run_config.read_text())["config"]
+    values.update(output_dir=tempfile.mkdtemp(prefix="goal_reach_profile_"), progress_bar=False)
+    return build_run(TrainConfig(**values))
+
+
+def load_actor(checkpoint: Path, run_config: Path) -> tuple[TensorDictModuleBase, TrainConfig]:
+    """The deterministic actor of ``checkpoint`` and the run's config."""
+    run = rebuild_run(run_config)
+    load_checkpoint(run, checkpoint)
+    return run.evaluation.policy, run.cfg
+
+
+def goals_by_progress(maze_env: Any, bins: int, per_bin: int) -> list[tuple[float, float, np.ndarray]]:
+    """``per_bin`` free-space goals in each of ``bins`` equal bands of path progress over [0, 1]."""
+    points = maze_env.sample_feasible_points(200 * bins * per_bin)
+    progress = maze_env.maze.path_progress(points)
+    edges = np.linspace(0.0, 1.0, bins + 1)
+    found = []
+    for low, high in zip(edges[:-1], edges[1:]):
+        band = points[(progress >= low) & (progress < high)]
+        if len(band) < per_bin:
+            raise RuntimeError(f"only {len(band)} free points with progress in [{low:.2f}, {high:.2f})")
+        found.append((float(low), float(high), band[:per_bin]))
+    return found
+
+
+@torch.no_grad()
+def reach(actor: TensorDictModuleBase, cfg: TrainConfig, goals: np.ndarray, seed: int) -> dict[str, float]:
+    """Success rate and mean final path progress of one test episode per goal, from the task's start."""
+    env = make_env(cfg.env.name, seed=seed, **cfg.env.make_kwargs())
+    maze_env = gym_unwrapped(env)
+    reset, horizon = maze_env.reset, env.base_env._env.spec.max_episode_steps  # the TimeLimit's
+    successes, finals = [], []
+    try:
+        for goal in goals:
+            # the task's start and start noise, this episode's goal
+            maze_env.reset = lambda *, seed=None, options=None, _g=goal: reset(seed=seed, options={"goal": _g})
+            with set_exploration_type(ExplorationType.DETERMINISTIC):
+                episode = env.rollout(horizon, actor, break_when_any_done=True)
+            successes.append(bool(episode["next", "is_success"].any()))
+            finals.append(episode[-1]["next", "achieved_goal"].numpy())
+    finally:
+        maze_env.reset = reset
+        env.close()
+    final_progress = maze_env.maze.path_progress(np.stack(finals))
+    return {"success_rate": float(np.mean(successes)), "mean_final_progress": float(np.nanmean(final_progress)),
+            "episodes": len(goals)}
+
+
+def profile(checkpoint: Path, run_config: Path, *, bins: int = 10, episodes: int = 10,
+            seed: int = 20_000) -> dict[str, Any]:
+    """Test success on ``episodes`` goals in each progress band, and on the task's goal."""
+    actor, cfg = load_actor(checkpoint, run_config)
+    probe = gym_unwrapped(make_env(cfg.env.name, seed=seed, **cfg.env.make_kwargs()))
+    rows = []
+    for low, high, goals in goals_by_progress(probe, bins, episodes):
+        rows.append({"progress_low": low, "progress_high": high, **reach(actor, cfg, goals, seed)})
+        logger.info("progress %.1f-%.1f: success %.2f", low, high, rows[-1]["success_rate"])
+    task_goals = probe.sample_desired_goals(episodes)
+    task = reach(actor, cfg, task_goals, seed)
+    logger.info("the task's goal: success %.2f", task["success_rate"])
+    return {"checkpoint": checkpoint.name, "env": cfg.env.name, "method": cfg.method, "seed": cfg.seed,
+            "probe_seed": seed, "bands": rows, "task_goal": task}
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The profile as a table: one row per progress band, then the task's goal."""
+    lines = ["| goals' path progress | episodes | success | mean final progress |", "|---|---:|---:|---:|"]
+    for row in result["bands"]:
+        lines.append(f"| {row['progress_low']:.1f}-{row['progress_high']:.1f} | {row['episodes']} | "
+                     f"{row['success_rate']:.1f} | {row['mean_final_progress']:.2f} |")
+    task = result["task_goal"]
+    lines.append(f"| the task's goal | {task['episodes']} | {task['success_rate']:.1f} | {task['mean_final_progress']:.2f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("checkpoint", type=Path, help="a checkpoint dir of a maze run")
+    parser.add_argument("--run-config", type=Path, required=True, help="the run's run.json")
+    parser.add_argument("--bins", type=int, default=10)
+    parser.add_argument("--episodes", type=int, default=10, help="goals (one episode each) per band")
+    parser.add_argument("--seed", type=int, default=20_000, help="seeds the probe's goals and episodes")
+    parser.add_argument("--out", type=Path, help="write the profile here as JSON (and a .md table beside it)")
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    torch.set_num_threads(1)
+    result = profile(args.checkpoint, args.run_config, bins=args.bins, episodes=args.episodes, seed=args.seed)
+    table = markdown(result)
+    logger.info("\n%s", table)
+    if args.out is not None:
+        args.out.write_text(json.dumps(result, indent=2) + "\n")
+        args.out.with_suffix(".md").write_text(table + "\n")
+
+
+if __name__ == "__main__":
+    main()

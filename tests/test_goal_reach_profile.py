@@ -1,0 +1,59 @@
+"""``benchmarks/goal_reach_profile.py``: a checkpoint's test success by the goal's place along the maze."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict.nn import TensorDictModule
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))  # benchmarks/ holds scripts, not a package
+
+import goal_reach_profile as grp  # noqa: E402
+from torchrl_dicurl.envs import gym_unwrapped, make_env  # noqa: E402
+from torchrl_dicurl.trainers import compose_config, train  # noqa: E402
+
+
+def _standing_still() -> TensorDictModule:
+    return TensorDictModule(lambda obs: torch.zeros(*obs.shape[:-1], 2), in_keys=["observation"], out_keys=["action"])
+
+
+def test_goals_lie_in_their_progress_bands_and_in_free_space():
+    maze_env = gym_unwrapped(make_env("PointSpiralMaze", seed=0))
+    bands = grp.goals_by_progress(maze_env, bins=5, per_bin=4)
+    assert [(low, high) for low, high, _ in bands] == [(0.0, 0.2), (0.2, 0.4), (0.4, 0.6000000000000001),
+                                                       (0.6000000000000001, 0.8), (0.8, 1.0)]
+    for low, high, goals in bands:
+        assert goals.shape == (4, 2) and maze_env.is_feasible(goals).all()
+        progress = maze_env.maze.path_progress(goals)
+        assert ((progress >= low) & (progress < high)).all()
+
+
+def test_reach_scores_each_goal_from_the_tasks_start():
+    cfg = compose_config("train_dicurl", ["env=PointUMaze"])
+    maze = gym_unwrapped(make_env("PointUMaze")).maze
+    at_start = grp.reach(_standing_still(), cfg, np.array([maze.start]), seed=0)
+    far = grp.reach(_standing_still(), cfg, np.array([maze.goal, maze.goal]), seed=0)
+    assert at_start == {"success_rate": 1.0, "mean_final_progress": at_start["mean_final_progress"], "episodes": 1}
+    assert far["success_rate"] == 0.0 and far["episodes"] == 2
+    assert abs(far["mean_final_progress"]) < 0.05  # standing still ends where it started
+
+
+def test_profile_reads_a_runs_checkpoint(tiny_config):
+    cfg = tiny_config("method=sac", "total_steps=200")
+    train(cfg)
+    run_dir = Path(cfg.output_dir)
+    checkpoint = max((run_dir / "checkpoints").iterdir())
+    loaded, loaded_cfg = grp.load_actor(checkpoint, run_dir / "run.json")
+    fresh = grp.rebuild_run(run_dir / "run.json").evaluation.policy
+    # the same seed builds the same initial weights: the trained ones came from the checkpoint
+    assert not all(torch.equal(a, b) for a, b in zip(loaded.parameters(), fresh.parameters()))
+    assert (loaded_cfg.method, loaded_cfg.seed, loaded_cfg.agent.hidden_dim) == ("sac", cfg.seed, 32)
+    assert loaded_cfg.output_dir != cfg.output_dir  # the run's own dir is only read
+
+    result = grp.profile(checkpoint, run_dir / "run.json", bins=2, episodes=1)
+    assert [band["episodes"] for band in result["bands"]] == [1, 1] and result["task_goal"]["episodes"] == 1
+    table = grp.markdown(result)
+    assert table.count("\n") == 4 and "| the task's goal | 1 |" in table
