@@ -29,7 +29,7 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from torchrl_dicurl.envs import gym_unwrapped, make_env
+from torchrl_dicurl.envs import MAZES, gym_unwrapped, make_env
 from torchrl_dicurl.trainers import TrainConfig
 from torchrl_dicurl.trainers.assemble import Run, build_run
 from torchrl_dicurl.trainers.runner import load_checkpoint
@@ -90,7 +90,15 @@ def reach(actor: TensorDictModuleBase, cfg: TrainConfig, goals: np.ndarray, seed
 
 def profile(checkpoint: Path, run_config: Path, *, bins: int = 10, episodes: int = 10,
             seed: int = 20_000) -> dict[str, Any]:
-    """Test success on ``episodes`` goals in each progress band, and on the task's goal."""
+    """Test success on ``episodes`` goals in each progress band, and on the task's goal.
+
+    Raises:
+        ValueError: the run is not on a maze (Fetch has no path to measure progress along).
+    """
+    env_name = json.loads(run_config.read_text())["config"]["env"]["name"]
+    if env_name not in MAZES:
+        raise ValueError(f"the goal-reach profile measures progress along a maze's path; {run_config} "
+                         f"is a run on {env_name}")
     actor, cfg = load_actor(checkpoint, run_config)
     probe = gym_unwrapped(make_env(cfg.env.name, seed=seed, **cfg.env.make_kwargs()))
     rows = []

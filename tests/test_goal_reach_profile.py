@@ -1,10 +1,12 @@
 """``benchmarks/goal_reach_profile.py``: a checkpoint's test success by the goal's place along the maze."""
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 from tensordict.nn import TensorDictModule
 
@@ -57,3 +59,10 @@ def test_profile_reads_a_runs_checkpoint(tiny_config):
     assert [band["episodes"] for band in result["bands"]] == [1, 1] and result["task_goal"]["episodes"] == 1
     table = grp.markdown(result)
     assert table.count("\n") == 4 and "| the task's goal | 1 |" in table
+
+
+def test_profile_refuses_a_run_without_a_maze(tmp_path):
+    config = tmp_path / "run.json"
+    config.write_text(json.dumps({"config": {"env": {"name": "FetchPush"}}}))
+    with pytest.raises(ValueError, match="progress along a maze's path.*FetchPush"):
+        grp.profile(tmp_path / "checkpoint", config)
