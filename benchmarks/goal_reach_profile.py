@@ -9,18 +9,17 @@ goal), and on the task's goal itself. Beside a run's curriculum (``curriculum_pr
 how far along its training goals lie) it shows whether the policy reaches the goals it trained
 on, and where between those and the task's goal its reach ends.
 
-    python benchmarks/goal_reach_profile.py RUN_DIR/checkpoints/checkpoint-000000160000 \\
-        --run-config RUN_DIR/run.json --episodes 10 --out profile.json
+    python benchmarks/goal_reach_profile.py RUN_DIR --checkpoint RUN_DIR/checkpoints/checkpoint-000000160000 \\
+        --episodes 10 --out profile.json
 
-The checkpoint is read, never written: the run is rebuilt from its ``run.json`` in a temporary
-output dir.
+The run is read, never written (:func:`~torchrl_dicurl.viz.runs.load_run`: rebuilt in a scratch
+folder), so it may still be going.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import logging
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -31,24 +30,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_dicurl.envs import MAZES, gym_unwrapped, make_env
 from torchrl_dicurl.trainers import TrainConfig
-from torchrl_dicurl.trainers.assemble import Run, build_run
-from torchrl_dicurl.trainers.runner import load_checkpoint
+from torchrl_dicurl.viz.runs import load_run, load_summary
 
 logger = logging.getLogger("goal_reach_profile")
-
-
-def rebuild_run(run_config: Path) -> Run:
-    """The run of ``run_config`` (its ``run.json``) built afresh in a temporary output dir."""
-    values = json.loads(run_config.read_text())["config"]
-    values.update(output_dir=tempfile.mkdtemp(prefix="goal_reach_profile_"), progress_bar=False)
-    return build_run(TrainConfig(**values))
-
-
-def load_actor(checkpoint: Path, run_config: Path) -> tuple[TensorDictModuleBase, TrainConfig]:
-    """The deterministic actor of ``checkpoint`` and the run's config."""
-    run = rebuild_run(run_config)
-    load_checkpoint(run, checkpoint)
-    return run.evaluation.policy, run.cfg
 
 
 def goals_by_progress(maze_env: Any, bins: int, per_bin: int) -> list[tuple[float, float, np.ndarray]]:
@@ -88,27 +72,34 @@ def reach(actor: TensorDictModuleBase, cfg: TrainConfig, goals: np.ndarray, seed
             "episodes": len(goals)}
 
 
-def profile(checkpoint: Path, run_config: Path, *, bins: int = 10, episodes: int = 10,
+def profile(run_dir: Path, checkpoint: Path | None = None, *, bins: int = 10, episodes: int = 10,
             seed: int = 20_000) -> dict[str, Any]:
     """Test success on ``episodes`` goals in each progress band, and on the task's goal.
+
+    Args:
+        run_dir: a maze run's output dir (finished or still going).
+        checkpoint: one of its checkpoint folders; defaults to its newest.
+        bins: progress bands over [0, 1].
+        episodes: goals, one episode each, per band and for the task's goal.
+        seed: seeds the probe's goals and its test envs.
 
     Raises:
         ValueError: the run is not on a maze (Fetch has no path to measure progress along).
     """
-    env_name = json.loads(run_config.read_text())["config"]["env"]["name"]
+    env_name = load_summary(run_dir)["env"]
     if env_name not in MAZES:
-        raise ValueError(f"the goal-reach profile measures progress along a maze's path; {run_config} "
+        raise ValueError(f"the goal-reach profile measures progress along a maze's path; {run_dir} "
                          f"is a run on {env_name}")
-    actor, cfg = load_actor(checkpoint, run_config)
-    probe = gym_unwrapped(make_env(cfg.env.name, seed=seed, **cfg.env.make_kwargs()))
-    rows = []
-    for low, high, goals in goals_by_progress(probe, bins, episodes):
-        rows.append({"progress_low": low, "progress_high": high, **reach(actor, cfg, goals, seed)})
-        logger.info("progress %.1f-%.1f: success %.2f", low, high, rows[-1]["success_rate"])
-    task_goals = probe.sample_desired_goals(episodes)
-    task = reach(actor, cfg, task_goals, seed)
+    with load_run(run_dir, checkpoint=checkpoint) as run:
+        actor, cfg, steps = run.evaluation.policy, run.cfg, run.trainer.collected_frames
+        probe = gym_unwrapped(make_env(cfg.env.name, seed=seed, **cfg.env.make_kwargs()))
+        rows = []
+        for low, high, goals in goals_by_progress(probe, bins, episodes):
+            rows.append({"progress_low": low, "progress_high": high, **reach(actor, cfg, goals, seed)})
+            logger.info("progress %.1f-%.1f: success %.2f", low, high, rows[-1]["success_rate"])
+        task = reach(actor, cfg, probe.sample_desired_goals(episodes), seed)
     logger.info("the task's goal: success %.2f", task["success_rate"])
-    return {"checkpoint": checkpoint.name, "env": cfg.env.name, "method": cfg.method, "seed": cfg.seed,
+    return {"env_steps": steps, "env": cfg.env.name, "method": cfg.method, "seed": cfg.seed,
             "probe_seed": seed, "bands": rows, "task_goal": task}
 
 
@@ -125,8 +116,8 @@ def markdown(result: dict[str, Any]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("checkpoint", type=Path, help="a checkpoint dir of a maze run")
-    parser.add_argument("--run-config", type=Path, required=True, help="the run's run.json")
+    parser.add_argument("run_dir", type=Path, help="a maze run's output dir")
+    parser.add_argument("--checkpoint", type=Path, help="one of its checkpoint folders (default: the newest)")
     parser.add_argument("--bins", type=int, default=10)
     parser.add_argument("--episodes", type=int, default=10, help="goals (one episode each) per band")
     parser.add_argument("--seed", type=int, default=20_000, help="seeds the probe's goals and episodes")
@@ -134,7 +125,7 @@ def main() -> None:
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     torch.set_num_threads(1)
-    result = profile(args.checkpoint, args.run_config, bins=args.bins, episodes=args.episodes, seed=args.seed)
+    result = profile(args.run_dir, args.checkpoint, bins=args.bins, episodes=args.episodes, seed=args.seed)
     table = markdown(result)
     logger.info("\n%s", table)
     if args.out is not None:

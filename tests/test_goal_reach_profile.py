@@ -43,26 +43,24 @@ def test_reach_scores_each_goal_from_the_tasks_start():
     assert abs(far["mean_final_progress"]) < 0.05  # standing still ends where it started
 
 
-def test_profile_reads_a_runs_checkpoint(tiny_config):
+def test_profile_reads_the_chosen_checkpoint_and_leaves_the_run_alone(tiny_config):
     cfg = tiny_config("method=sac", "total_steps=200")
     train(cfg)
     run_dir = Path(cfg.output_dir)
-    checkpoint = max((run_dir / "checkpoints").iterdir())
-    loaded, loaded_cfg = grp.load_actor(checkpoint, run_dir / "run.json")
-    fresh = grp.rebuild_run(run_dir / "run.json").evaluation.policy
-    # the same seed builds the same initial weights: the trained ones came from the checkpoint
-    assert not all(torch.equal(a, b) for a, b in zip(loaded.parameters(), fresh.parameters()))
-    assert (loaded_cfg.method, loaded_cfg.seed, loaded_cfg.agent.hidden_dim) == ("sac", cfg.seed, 32)
-    assert loaded_cfg.output_dir != cfg.output_dir  # the run's own dir is only read
-
-    result = grp.profile(checkpoint, run_dir / "run.json", bins=2, episodes=1)
+    before = {path: path.stat().st_mtime_ns for path in run_dir.rglob("*")}
+    first, newest = sorted((run_dir / "checkpoints").iterdir())
+    result = grp.profile(run_dir, first, bins=2, episodes=1)
+    assert result["env_steps"] == int(first.name.split("-")[-1])  # not the newest
+    assert grp.profile(run_dir, bins=2, episodes=1)["env_steps"] == int(newest.name.split("-")[-1]) == 200
+    assert {path: path.stat().st_mtime_ns for path in run_dir.rglob("*")} == before
     assert [band["episodes"] for band in result["bands"]] == [1, 1] and result["task_goal"]["episodes"] == 1
     table = grp.markdown(result)
     assert table.count("\n") == 4 and "| the task's goal | 1 |" in table
 
 
 def test_profile_refuses_a_run_without_a_maze(tmp_path):
-    config = tmp_path / "run.json"
-    config.write_text(json.dumps({"config": {"env": {"name": "FetchPush"}}}))
+    (tmp_path / "run.json").write_text(json.dumps({"config": {"env": {"name": "FetchPush"}, "method": "hgg",
+                                                              "seed": 0}}))
+    (tmp_path / "metrics.csv").write_text("env_steps,success_rate\n")
     with pytest.raises(ValueError, match="progress along a maze's path.*FetchPush"):
-        grp.profile(tmp_path / "checkpoint", config)
+        grp.profile(tmp_path)

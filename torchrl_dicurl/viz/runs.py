@@ -168,7 +168,7 @@ def config_value(summary: dict[str, Any], path: str, default: Any = None) -> Any
 
 
 @contextmanager
-def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[Run]:
+def load_run(run_dir: str | Path, device: str = "cpu", checkpoint: str | Path | None = None) -> Iterator[Run]:
     """Rebuilds a run (maze or Fetch) from its ``summary.json`` and loads its newest checkpoint.
 
     The run is built in a scratch directory and the checkpoint is read from ``run_dir``,
@@ -180,6 +180,8 @@ def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[Run]:
     Args:
         run_dir: a finished training run's output directory with a checkpoint.
         device: where to build the modules. Defaults to ``"cpu"``.
+        checkpoint: a checkpoint folder of this run to load instead of the newest (a run keeps
+            only its last two: copy one aside to read it later). Defaults to the newest.
 
     Yields:
         The :class:`~torchrl_dicurl.trainers.Run` with trained modules (``run.diffusion``,
@@ -193,9 +195,11 @@ def load_run(run_dir: str | Path, device: str = "cpu") -> Iterator[Run]:
         ...     goals = run.diffusion.sample(states)
     """
     summary = load_summary(run_dir)
-    checkpoint = latest_checkpoint(run_dir)
+    checkpoint = latest_checkpoint(run_dir) if checkpoint is None else Path(checkpoint)
     if checkpoint is None:
         raise NotARunDirError(f"{run_dir} has no checkpoints/checkpoint-* folder to load modules from")
+    if not checkpoint.is_dir():
+        raise NotARunDirError(f"checkpoint {checkpoint} is not a folder")
     with tempfile.TemporaryDirectory(prefix="dicurl-viz-") as scratch:
         cfg = _config(summary, scratch, device)
         run = build_run(cfg)
