@@ -92,12 +92,14 @@ def profile(run_dir: Path, checkpoint: Path | None = None, *, bins: int = 10, ep
                          f"is a run on {env_name}")
     with load_run(run_dir, checkpoint=checkpoint) as run:
         actor, cfg, steps = run.evaluation.policy, run.cfg, run.trainer.collected_frames
-        probe = gym_unwrapped(make_env(cfg.env.name, seed=seed, **cfg.env.make_kwargs()))
+        goal_env = make_env(cfg.env.name, seed=seed, **cfg.env.make_kwargs())  # draws the probe's goals
+        probe = gym_unwrapped(goal_env)
         rows = []
         for low, high, goals in goals_by_progress(probe, bins, episodes):
             rows.append({"progress_low": low, "progress_high": high, **reach(actor, cfg, goals, seed)})
             logger.info("progress %.1f-%.1f: success %.2f", low, high, rows[-1]["success_rate"])
         task = reach(actor, cfg, probe.sample_desired_goals(episodes), seed)
+        goal_env.close()
     logger.info("the task's goal: success %.2f", task["success_rate"])
     return {"env_steps": steps, "env": cfg.env.name, "method": cfg.method, "seed": cfg.seed,
             "probe_seed": seed, "bands": rows, "task_goal": task}
@@ -110,7 +112,8 @@ def markdown(result: dict[str, Any]) -> str:
         lines.append(f"| {row['progress_low']:.1f}-{row['progress_high']:.1f} | {row['episodes']} | "
                      f"{row['success_rate']:.1f} | {row['mean_final_progress']:.2f} |")
     task = result["task_goal"]
-    lines.append(f"| the task's goal | {task['episodes']} | {task['success_rate']:.1f} | {task['mean_final_progress']:.2f} |")
+    lines.append(f"| the task's goal | {task['episodes']} | {task['success_rate']:.1f} | "
+                 f"{task['mean_final_progress']:.2f} |")
     return "\n".join(lines)
 
 

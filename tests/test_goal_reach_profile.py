@@ -16,6 +16,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))  # benchmarks/ holds scripts, not a
 import goal_reach_profile as grp  # noqa: E402
 from torchrl_dicurl.envs import gym_unwrapped, make_env  # noqa: E402
 from torchrl_dicurl.trainers import compose_config, train  # noqa: E402
+from torchrl_dicurl.viz.runs import NotARunDirError  # noqa: E402
 
 
 def _standing_still() -> TensorDictModule:
@@ -53,6 +54,8 @@ def test_profile_reads_the_chosen_checkpoint_and_leaves_the_run_alone(tiny_confi
     assert result["env_steps"] == int(first.name.split("-")[-1])  # not the newest
     assert grp.profile(run_dir, bins=2, episodes=1)["env_steps"] == int(newest.name.split("-")[-1]) == 200
     assert {path: path.stat().st_mtime_ns for path in run_dir.rglob("*")} == before
+    with pytest.raises(NotARunDirError, match="is not a folder"):
+        grp.profile(run_dir, run_dir / "checkpoints" / "checkpoint-000000999999")
     assert [band["episodes"] for band in result["bands"]] == [1, 1] and result["task_goal"]["episodes"] == 1
     table = grp.markdown(result)
     assert table.count("\n") == 4 and "| the task's goal | 1 |" in table

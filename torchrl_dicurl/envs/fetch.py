@@ -277,7 +277,8 @@ class FetchPickAndPlaceHardEnv(FetchGoalAreaMixin, MujocoFetchPickAndPlaceEnv):
         object_qpos = utils.get_joint_qpos(model, data, "object0:joint")
         object_qpos[:3] = utils.get_site_xpos(model, data, "robot0:grip")
         utils.set_joint_qpos(model, data, "object0:joint", object_qpos)
-        half_width = float(model.geom_size[self._mujoco.mj_name2id(model, self._mujoco.mjtObj.mjOBJ_GEOM, "object0")][0])
+        geom = self._mujoco.mj_name2id(model, self._mujoco.mjtObj.mjOBJ_GEOM, "object0")
+        half_width = float(model.geom_size[geom][0])
         for finger in ("robot0:l_gripper_finger_joint", "robot0:r_gripper_finger_joint"):
             utils.set_joint_qpos(model, data, finger, half_width)
         self._mujoco.mj_forward(model, data)

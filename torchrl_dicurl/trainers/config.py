@@ -396,8 +396,8 @@ def _choices(cfg: TrainConfig) -> dict[str, tuple[Any, Sequence[Any]]]:
 def _unit_interval(cfg: TrainConfig) -> dict[str, float]:
     a = cfg.agent
     return {"agent.gamma": a.gamma, "agent.tau": a.tau, "agent.polyak": a.polyak, "agent.her_ratio": a.her_ratio,
-            "agent.random_eps": a.random_eps, "env.grasp_start": cfg.env.grasp_start, **({} if cfg.stop_at_success is None else
-                                                 {"stop_at_success": cfg.stop_at_success})}
+            "agent.random_eps": a.random_eps, "env.grasp_start": cfg.env.grasp_start,
+            **({} if cfg.stop_at_success is None else {"stop_at_success": cfg.stop_at_success})}
 
 
 def _non_negative(cfg: TrainConfig) -> dict[str, float]:
