@@ -53,19 +53,17 @@ def goals_by_progress(maze_env: Any, bins: int, per_bin: int) -> list[tuple[floa
 def reach(actor: TensorDictModuleBase, cfg: TrainConfig, goals: np.ndarray, seed: int) -> dict[str, float]:
     """Success rate and mean final path progress of one test episode per goal, from the task's start."""
     env = make_env(cfg.env.name, seed=seed, **cfg.env.make_kwargs())
-    maze_env = gym_unwrapped(env)
-    reset, horizon = maze_env.reset, env.base_env._env.spec.max_episode_steps  # the TimeLimit's
+    maze_env, horizon = gym_unwrapped(env), env.base_env._env.spec.max_episode_steps  # the TimeLimit's
     successes, finals = [], []
     try:
         for goal in goals:
-            # the task's start and start noise, this episode's goal
-            maze_env.reset = lambda *, seed=None, options=None, _g=goal: reset(seed=seed, options={"goal": _g})
+            # the task's start and start noise, this episode's goal (the env's reset option)
+            start = env.reset(options={"goal": goal})
             with set_exploration_type(ExplorationType.DETERMINISTIC):
-                episode = env.rollout(horizon, actor, break_when_any_done=True)
+                episode = env.rollout(horizon, actor, auto_reset=False, tensordict=start, break_when_any_done=True)
             successes.append(bool(episode["next", "is_success"].any()))
             finals.append(episode[-1]["next", "achieved_goal"].numpy())
     finally:
-        maze_env.reset = reset
         env.close()
     final_progress = maze_env.maze.path_progress(np.stack(finals))
     return {"success_rate": float(np.mean(successes)), "mean_final_progress": float(np.nanmean(final_progress)),

@@ -26,8 +26,8 @@ def _standing_still() -> TensorDictModule:
 def test_goals_lie_in_their_progress_bands_and_in_free_space():
     maze_env = gym_unwrapped(make_env("PointSpiralMaze", seed=0))
     bands = grp.goals_by_progress(maze_env, bins=5, per_bin=4)
-    assert [(low, high) for low, high, _ in bands] == [(0.0, 0.2), (0.2, 0.4), (0.4, 0.6000000000000001),
-                                                       (0.6000000000000001, 0.8), (0.8, 1.0)]
+    edges = [edge for low, high, _ in bands for edge in (low, high)]
+    assert edges == pytest.approx([0.0, 0.2, 0.2, 0.4, 0.4, 0.6, 0.6, 0.8, 0.8, 1.0])
     for low, high, goals in bands:
         assert goals.shape == (4, 2) and maze_env.is_feasible(goals).all()
         progress = maze_env.maze.path_progress(goals)
