@@ -9,9 +9,12 @@ For each window of ``--window`` env steps this script reports, from each run's
 ``curriculum_goals.csv`` (the goals each refresh selected), how many goals were selected, the
 share of them above the bar and the highest; and from ``curriculum_episodes.csv`` (every
 training episode's goal and success), the share of training episodes whose goal was above the
-bar, and the success rate on those and on the others. Nothing else is read, so it works on
-runs still going. Heights count from the table surface, the object's resting height in the
-task's env.
+bar, and the success rate on those and on the others; and, where the table has each episode's
+first and last achieved goal (runs from 2026-12-24 on), the share of episodes that started with
+the object above the bar (``env.grasp_start``) and the share that ended with it there (the agent
+lifted it, or held it). A run without a curriculum (``ddpg_her``) has the episodes' table only.
+Nothing else is read, so it works on runs still going. Heights count from the table surface, the
+object's resting height in the task's env.
 
     python benchmarks/curriculum_lift.py runs/FetchPickAndPlace/dicurl/seed0 \\
         runs/FetchPickAndPlace/dicurl_aimtask/seed0 --window 25000
@@ -54,12 +57,19 @@ def _rate(values: list[float]) -> float:
     return sum(values) / len(values) if values else float("nan")
 
 
+def _share_above(rows: list[dict[str, str]], column: str, bar: float) -> float:
+    """The share of ``rows`` whose ``column`` exceeds ``bar`` (NaN where the table has no such column,
+    or a resumed run's earlier rows left it empty)."""
+    values = [float(r[column]) for r in rows if r.get(column)]
+    return _rate([v > bar for v in values])
+
+
 def lift_by_window(run_dir: Path, table_z: float, above: float, window: int) -> list[dict[str, float]]:
     """A run's curriculum goals above the table, window by window.
 
     Args:
-        run_dir: the run (its ``curriculum_goals.csv`` and, if there, ``curriculum_episodes.csv``;
-            goals in ``goal_0``.. ``goal_2``, z last).
+        run_dir: the run (its ``curriculum_goals.csv`` and ``curriculum_episodes.csv``, either of
+            them may be missing; goals in ``goal_0``.. ``goal_2``, z last).
         table_z: the table surface's z.
         above: the bar, in metres above the table (the success radius).
         window: env steps per row.
@@ -68,7 +78,8 @@ def lift_by_window(run_dir: Path, table_z: float, above: float, window: int) -> 
         One row per window: ``start`` (its first env step); ``goals``, ``share_high`` (the
         share above the bar) and ``highest_cm`` of the selected goals (NaN without any);
         ``episodes``, ``share_episodes_high``, ``success_high`` and ``success_low`` of the
-        training episodes (NaN without any).
+        training episodes (NaN without any); ``share_started_high`` and ``share_ended_high``, the
+        share of them whose object started and ended above the bar (NaN without those columns).
 
     Examples:
         >>> rows = lift_by_window(Path("runs/FetchPickAndPlace/dicurl/seed0"),
@@ -86,6 +97,8 @@ def lift_by_window(run_dir: Path, table_z: float, above: float, window: int) -> 
             "share_episodes_high": _rate([high for high, _ in trained]),
             "success_high": _rate([s for high, s in trained if high]),
             "success_low": _rate([s for high, s in trained if not high]),
+            "share_started_high": _share_above(episodes.get(k, []), "initial_achieved_2", table_z + above),
+            "share_ended_high": _share_above(episodes.get(k, []), "final_achieved_2", table_z + above),
         })
     return out
 
@@ -94,14 +107,14 @@ def markdown(rows_by_run: dict[str, list[dict[str, float]]], window: int, above:
     """The rows of every run as one markdown table."""
     bar = f"{100 * above:.0f} cm"
     lines = [f"| run | env steps | goals selected | > {bar} above the table | highest (cm) | training episodes "
-             f"| on goals > {bar} up | their success | success on the others |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+             f"| on goals > {bar} up | their success | success on the others | started up | ended up |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, rows in rows_by_run.items():
         for r in rows:
             span = f"{r['start'] / 1000:g}-{(r['start'] + window) / 1000:g}k"
             lines.append(f"| {name} | {span} | {r['goals']} | {r['share_high']:.2f} | {r['highest_cm']:.1f} "
                          f"| {r['episodes']} | {r['share_episodes_high']:.2f} | {r['success_high']:.2f} "
-                         f"| {r['success_low']:.2f} |")
+                         f"| {r['success_low']:.2f} | {r['share_started_high']:.2f} | {r['share_ended_high']:.2f} |")
     return "\n".join(lines)
 
 
@@ -118,8 +131,8 @@ def main(argv: Sequence[str] | None = None) -> str:
         env = load_summary(run_dir)["env"]
         if not env.startswith("Fetch"):
             parser.error(f"{run_dir} is a {env} run: heights above the table need a Fetch task")
-        if not (run_dir / f"{GOALS_TABLE}.csv").is_file():
-            parser.error(f"{run_dir} has no {GOALS_TABLE}.csv (a method without a curriculum?)")
+        if not any((run_dir / f"{table}.csv").is_file() for table in (GOALS_TABLE, EPISODES_TABLE)):
+            parser.error(f"{run_dir} has neither {GOALS_TABLE}.csv nor {EPISODES_TABLE}.csv")
         if env not in envs:
             envs[env] = table_and_radius(env)
         rows_by_run[name] = lift_by_window(run_dir, *envs[env], args.window)

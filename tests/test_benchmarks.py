@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import shlex
 import sys
 from pathlib import Path
@@ -526,18 +527,34 @@ def test_curriculum_lift_counts_goals_above_the_table_per_window_of_a_running_ru
     with (run / "curriculum_goals.csv").open("w", newline="") as f:
         csv.writer(f).writerows([["env_steps", "update", "goal_0", "goal_1", "goal_2"],
                                  *([steps, 1, 1.3, 1.0, table + h] for steps, hs in heights.items() for h in hs)])
-    episodes = [(50, 0.1, 1), (100, 0.0, 1), (150, 0.0, 0), (26000, 0.2, 0)]  # (env steps, height, success)
+    # (env steps, goal height, success, the object's height at the episode's start and at its end)
+    episodes = [(50, 0.1, 1, 0.11, 0.1), (100, 0.0, 1, 0.0, 0.0), (150, 0.0, 0, 0.0, 0.06), (26000, 0.2, 0, 0.0, 0.0)]
+    achieved = [f"{when}_achieved_{j}" for when in ("initial", "final") for j in range(3)]
     with (run / "curriculum_episodes.csv").open("w", newline="") as f:
-        csv.writer(f).writerows([["env_steps", "episode", "goal_id", "success", "goal_0", "goal_1", "goal_2"],
-                                 *([steps, i, 0, ok, 1.3, 1.0, table + h] for i, (steps, h, ok) in enumerate(episodes))])
+        header = ["env_steps", "episode", "goal_id", "success", "goal_0", "goal_1", "goal_2", *achieved]
+        csv.writer(f).writerows([header,
+                                 *([steps, i, 0, ok, 1.3, 1.0, table + h, 1.3, 0.7, table + z0, 1.3, 0.7, table + z1]
+                                   for i, (steps, h, ok, z0, z1) in enumerate(episodes))])
 
     first, second = cl.lift_by_window(run, table, radius, window=25_000)
     assert (first["start"], first["goals"], first["share_high"], first["episodes"]) == (0, 6, 2 / 6, 3)
     assert first["highest_cm"] == pytest.approx(30.0, abs=1e-4)
     assert (first["share_episodes_high"], first["success_high"], first["success_low"]) == (1 / 3, 1.0, 0.5)
+    assert (first["share_started_high"], first["share_ended_high"]) == (1 / 3, 2 / 3)  # started held; lifted
     assert (second["start"], second["goals"], second["share_high"], second["success_high"]) == (25_000, 1, 1.0, 0.0)
     text = cl.main([str(run), "--window", "25000"])
-    assert text.splitlines()[2] == "| seed0 | 0-25k | 6 | 0.33 | 30.0 | 3 | 0.33 | 1.00 | 0.50 |"
+    assert text.splitlines()[2] == "| seed0 | 0-25k | 6 | 0.33 | 30.0 | 3 | 0.33 | 1.00 | 0.50 | 0.33 | 0.67 |"
+    # a run without a curriculum has the episodes' table only; an older table has no achieved goals
+    (run / "curriculum_goals.csv").unlink()
+    with (run / "curriculum_episodes.csv").open("w", newline="") as f:
+        csv.writer(f).writerows([["env_steps", "episode", "goal_id", "success", "goal_0", "goal_1", "goal_2"],
+                                 [50, 1, -1, 0, 1.3, 1.0, table + 0.2]])
+    (only,) = cl.lift_by_window(run, table, radius, window=25_000)
+    assert only["goals"] == 0 and only["episodes"] == 1 and only["share_episodes_high"] == 1.0
+    assert math.isnan(only["share_started_high"]) and math.isnan(only["share_ended_high"])
+    (run / "curriculum_episodes.csv").unlink()
+    with pytest.raises(SystemExit):
+        cl.main([str(run)])
     with pytest.raises(SystemExit):
         cl.main([str(run), "--window", "0"])
 

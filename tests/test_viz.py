@@ -14,6 +14,7 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
+import torch
 from conftest import TINY_MAZE
 
 from torchrl_dicurl.envs import get_maze
@@ -126,6 +127,18 @@ def test_trained_goals_plot_has_every_fed_back_episode_once(run_dir):
     fig = plot_trained_goals("PointUMaze", load_curriculum_episodes(run_dir), moments=2)
     offsets = np.concatenate([ax.collections[0].get_offsets() for ax in fig.axes if ax.collections])
     np.testing.assert_allclose(offsets, [[float(r["goal_0"]), float(r["goal_1"])] for r in rows])
+
+
+def test_episode_table_records_where_each_episode_started_and_ended(run_dir):
+    episodes = load_curriculum_episodes(run_dir)
+    with load_run(run_dir) as run:
+        stored = run.replay_buffer.storage[:len(run.replay_buffer)]
+    ends = stored["next", "done"].squeeze(-1).nonzero().squeeze(-1)
+    starts = torch.cat([torch.zeros(1, dtype=ends.dtype), ends[:-1] + 1])
+    assert len(episodes["success"]) == len(ends) >= 2  # every episode the run finished, in order
+    np.testing.assert_allclose(episodes["initial_achieved"], stored["achieved_goal"][starts].numpy(), rtol=1e-6)
+    np.testing.assert_allclose(episodes["final_achieved"], stored["next", "achieved_goal"][ends].numpy(), rtol=1e-6)
+    assert not np.allclose(episodes["initial_achieved"], episodes["final_achieved"])  # the agent moved
 
 
 def test_progress_counts_every_episode_once_and_reads_reached_goals_only(run_dir):

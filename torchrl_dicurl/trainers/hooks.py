@@ -109,8 +109,10 @@ class CurriculumHook(TrainerHookBase):
             (``<output_dir>/<goals_table>.csv``: ``env_steps, update, goal_0, goal_1, ...``)
             for the curriculum plots.
         episodes_table: if given, every finished episode logs its goal, goal id and success to
-            this table (``env_steps, episode, goal_id, success, goal_0, ...``): what any teacher
-            proposed, whether or not it refreshes.
+            this table (``env_steps, episode, goal_id, success, goal_0, ...``), and the achieved
+            goal at its first step and after its last (``initial_achieved_0, ...``,
+            ``final_achieved_0, ...``): what any teacher proposed, whether or not it refreshes,
+            and where the episode started and ended (a Fetch object in the gripper or lifted).
 
     Examples:
         >>> hook = CurriculumHook(teacher, rb, TrajectoryPool(700), env.sample_desired_goals)  # doctest: +SKIP
@@ -169,10 +171,13 @@ class CurriculumHook(TrainerHookBase):
         if self.episodes_table is None or self._trainer is None:
             return
         env_steps = self._trainer.collected_frames + batch_steps  # the Trainer counts the batch after this op
-        rows = [{"env_steps": env_steps, "episode": first + i + 1, "goal_id": goal_id, "success": int(success),
-                 **{f"goal_{j}": x for j, x in enumerate(goal)}}
-                for i, (goal, goal_id, success) in enumerate(zip(feedback.goals.tolist(), feedback.goal_ids.tolist(),
-                                                                 feedback.success.tolist()))]
+        columns = {"goal": feedback.goals, "initial_achieved": feedback.initial_achieved,
+                   "final_achieved": feedback.final_achieved}  # where it was sent, where it started and ended
+        rows = [{"env_steps": env_steps, "episode": first + i + 1, "goal_id": goal_id, "success": int(success)}
+                for i, (goal_id, success) in enumerate(zip(feedback.goal_ids.tolist(), feedback.success.tolist()))]
+        for name, values in columns.items():
+            for row, vector in zip(rows, values.tolist()):
+                row.update({f"{name}_{j}": x for j, x in enumerate(vector)})
         self._trainer.logger.log_rows(self.episodes_table, rows)
 
     def _with_values(self, feedback: EpisodeFeedback) -> EpisodeFeedback:

@@ -24,8 +24,8 @@ METRICS_TABLE = "metrics"
 GOALS_TABLE = "curriculum_goals"
 """The teacher's goals at each refresh (``curriculum_goals.csv``)."""
 EPISODES_TABLE = "curriculum_episodes"
-"""The goal, goal id and success of every finished training episode (``curriculum_episodes.csv``):
-what any teacher proposed, refresh or not."""
+"""The goal, goal id and success of every finished training episode, and its first and last
+achieved goal (``curriculum_episodes.csv``): what any teacher proposed, refresh or not."""
 
 
 class RunLogger(Logger):

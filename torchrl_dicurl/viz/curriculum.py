@@ -69,7 +69,9 @@ def load_curriculum_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
     """Reads a run's ``curriculum_episodes.csv`` (one row per finished training episode, any teacher).
 
     Returns:
-        ``{"env_steps": (n,), "episode": (n,), "goal_id": (n,), "success": (n,), "goals": (n, goal_dim)}``.
+        ``{"env_steps": (n,), "episode": (n,), "goal_id": (n,), "success": (n,), "goals": (n, goal_dim)}``,
+        and ``"initial_achieved"`` and ``"final_achieved"`` (``(n, goal_dim)``: where each episode
+        started and ended) when the table has them (runs from 2026-12-24 on).
 
     Raises:
         FileNotFoundError: the run wrote no such table (no teacher, or a run older than the table).
@@ -82,19 +84,27 @@ def load_curriculum_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
         >>> data = load_curriculum_episodes(d)
         >>> data["goals"].tolist(), data["success"].tolist()
         ([[0.5, 1.0], [2.0, 3.0]], [0.0, 1.0])
+        >>> "final_achieved" in data  # a table written before the achieved goals were logged
+        False
     """
     path = Path(run_dir) / "curriculum_episodes.csv"
     if not path.is_file():
         raise FileNotFoundError(f"no curriculum_episodes.csv in {run_dir}: the run had no teacher or predates the table")
-    return _goal_table(path, ("env_steps", "episode", "goal_id", "success"))
+    return _goal_table(path, ("env_steps", "episode", "goal_id", "success"),
+                       vectors=("initial_achieved", "final_achieved"))
 
 
-def _goal_table(path: Path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """``columns`` of a run's goal table as floats, and its ``goal_0, goal_1, ...`` as ``goals``."""
+def _goal_table(path: Path, columns: tuple[str, ...], vectors: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+    """``columns`` of a run's goal table as floats, its ``goal_0, goal_1, ...`` as ``goals``, and each
+    of ``vectors`` whose ``<name>_0, <name>_1, ...`` the table has, under its name."""
     data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
-    goal_columns = sorted((n for n in data.dtype.names if n.startswith("goal_") and n[5:].isdigit()), key=lambda n: int(n[5:]))
-    return {**{name: np.asarray(data[name], dtype=float) for name in columns},
-            "goals": np.stack([np.asarray(data[n], dtype=float) for n in goal_columns], axis=-1)}
+    out = {name: np.asarray(data[name], dtype=float) for name in columns}
+    for key, prefix in (("goals", "goal"), *((name, name) for name in vectors)):
+        names = sorted((n for n in data.dtype.names if n.startswith(f"{prefix}_") and n[len(prefix) + 1:].isdigit()),
+                       key=lambda n: int(n[len(prefix) + 1:]))
+        if names:
+            out[key] = np.stack([np.asarray(data[n], dtype=float) for n in names], axis=-1)
+    return out
 
 
 def plot_trained_goals(maze: Any, episodes: dict[str, np.ndarray], moments: int = 3, *, title: str | None = None,
