@@ -198,10 +198,34 @@ def test_grasp_start_is_a_share_of_episodes_and_off_by_default():
         gym.make("DiCuRLFetchPickAndPlace-v0", grasp_start=1.5)
 
 
+def test_the_teachers_task_starts_are_the_resets_starts_grasped_ones_too():
+    """HGG's initial-state term compares pooled episodes' starts with the tasks': with grasped
+    starts, a share of the tasks start in the gripper, as the env's resets do."""
+    before, off = _PickAndPlaceWithoutGraspStarts(), gym.make("DiCuRLFetchPickAndPlace-v0").unwrapped
+    half = gym.make("DiCuRLFetchPickAndPlace-v0", grasp_start=0.5).unwrapped
+    for env in (before, off, half):
+        env.reset(seed=5)
+    np.testing.assert_array_equal(off.sample_initial_achieved_goals(500), before.sample_initial_achieved_goals(500))
+    starts = half.sample_initial_achieved_goals(2000)
+    held = starts[:, 2] > half.height_offset + 0.05
+    assert 0.45 < held.mean() < 0.55
+    grasped_reset = next(obs for obs in (half.reset()[0] for _ in range(50))
+                         if obs["achieved_goal"][2] > half.height_offset + 0.05)["achieved_goal"]
+    np.testing.assert_allclose(starts[held], np.broadcast_to(grasped_reset, starts[held].shape), atol=1e-5)
+    np.testing.assert_allclose(starts[~held, 2], half.height_offset)
+    # the resets still put the object on the near edge when they do not grasp it
+    on_table = [obs["achieved_goal"] for obs in (half.reset()[0] for _ in range(40))
+                if obs["achieved_goal"][2] < half.height_offset + 0.05]
+    gripper_y = half.initial_gripper_xpos[1]
+    np.testing.assert_allclose(np.asarray(on_table)[:, 1], gripper_y + OBJECT_Y_OFFSET, atol=1e-3)
+
+
 def test_grasp_start_reaches_the_training_env_only(fetch_config):
     run = build_run(fetch_config("env=FetchPickAndPlace", "env.grasp_start=0.5"))
     assert gym_unwrapped(run.train_env).grasp_start == 0.5
     assert all(env.grasp_start == 0.0 for env in gym_envs(run.eval_env))  # the task's own starts
+    task_starts = run.trainer._modules["curriculum"].initial_goal_sampler(1000)[:, 2]
+    assert 0.4 < (task_starts > gym_unwrapped(run.train_env).height_offset + 0.05).float().mean() < 0.6
     with pytest.raises(ValueError, match="env.grasp_start .* needs env=FetchPickAndPlace"):
         fetch_config("env=FetchPush", "env.grasp_start=0.5")
     with pytest.raises(ValueError, match=r"env.grasp_start must be in \[0, 1\]"):

@@ -119,6 +119,10 @@ class FetchGoalAreaMixin:
 
     def sample_initial_achieved_goals(self, n: int) -> np.ndarray:
         """Draw ``n`` object start positions (the initial achieved goals), ``(n, 3)``."""
+        return self._sample_object_starts(n)
+
+    def _sample_object_starts(self, n: int) -> np.ndarray:
+        # where a reset puts the object on the table: the teachers' task samples and the reset's own draw
         gripper = self.initial_gripper_xpos
         if self.goal_area == "hard":
             x = gripper[0] + self.np_random.uniform(-OBJECT_X_RANGE, OBJECT_X_RANGE, size=(n, 1))
@@ -146,7 +150,7 @@ class FetchGoalAreaMixin:
         if self.goal_area == "standard":
             return True
         object_qpos = self._utils.get_joint_qpos(self.model, self.data, "object0:joint")
-        object_qpos[:2] = self.sample_initial_achieved_goals(1)[0, :2]
+        object_qpos[:2] = self._sample_object_starts(1)[0, :2]
         self._utils.set_joint_qpos(self.model, self.data, "object0:joint", object_qpos)
         self._mujoco.mj_forward(self.model, self.data)
         return True
@@ -263,6 +267,19 @@ class FetchPickAndPlaceHardEnv(FetchGoalAreaMixin, MujocoFetchPickAndPlaceEnv):
             raise ValueError(f"grasp_start must be in [0, 1], got {grasp_start}")
         self.grasp_start = grasp_start  # before super().__init__, which resets the sim
         super().__init__(goal_area=goal_area, **kwargs)
+
+    def sample_initial_achieved_goals(self, n: int) -> np.ndarray:
+        """Draw ``n`` object starts as this env's resets make them, ``(n, 3)``: on the table, or,
+        a share ``grasp_start`` of them, in the gripper where it starts (``initial_gripper_xpos``).
+
+        The teachers weigh where each task starts (HGG's initial-state term): with grasped
+        starts, half of the episodes they steer start in the air, and a pooled episode that
+        started grasped is no farther from such a task than one on the table is from its own.
+        """
+        starts = self._sample_object_starts(n)
+        if self.grasp_start > 0:
+            starts[self.np_random.uniform(size=n) < self.grasp_start] = self.initial_gripper_xpos
+        return starts
 
     def _reset_sim(self) -> bool:
         super()._reset_sim()

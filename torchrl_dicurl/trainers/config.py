@@ -82,7 +82,8 @@ class EnvConfig:
         grasp_start: FetchPickAndPlace only: the share of *training* episodes that start with
             the object held in the gripper (:class:`~torchrl_dicurl.envs.fetch.FetchPickAndPlaceHardEnv`),
             the HER paper's exploration aid, not the task's and not the DiCuRL authors'. The
-            evaluation env always starts on the table. Defaults to 0 (no grasped starts).
+            evaluation env always starts on the table; the teachers' task samples start in the
+            gripper in the same share. Defaults to 0 (no grasped starts).
     """
 
     name: str = "PointUMaze"
