@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import csv
 import logging
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -112,10 +113,16 @@ def markdown(rows_by_run: dict[str, list[dict[str, float]]], window: int, above:
     for name, rows in rows_by_run.items():
         for r in rows:
             span = f"{r['start'] / 1000:g}-{(r['start'] + window) / 1000:g}k"
-            lines.append(f"| {name} | {span} | {r['goals']} | {r['share_high']:.2f} | {r['highest_cm']:.1f} "
-                         f"| {r['episodes']} | {r['share_episodes_high']:.2f} | {r['success_high']:.2f} "
-                         f"| {r['success_low']:.2f} | {r['share_started_high']:.2f} | {r['share_ended_high']:.2f} |")
+            shares = (r[key] for key in ("share_episodes_high", "success_high", "success_low", "share_started_high",
+                                         "share_ended_high"))
+            lines.append(f"| {name} | {span} | {r['goals']} | {_cell(r['share_high'])} | {_cell(r['highest_cm'], 1)} "
+                         f"| {r['episodes']} | " + " | ".join(_cell(x) for x in shares) + " |")
     return "\n".join(lines)
+
+
+def _cell(value: float, digits: int = 2) -> str:
+    """A table cell: ``-`` where there is nothing to count (NaN)."""
+    return "-" if math.isnan(value) else f"{value:.{digits}f}"
 
 
 def main(argv: Sequence[str] | None = None) -> str:
