@@ -552,7 +552,8 @@ def test_curriculum_lift_counts_goals_above_the_table_per_window_of_a_running_ru
     (only,) = cl.lift_by_window(run, table, radius, window=25_000)
     assert only["goals"] == 0 and only["episodes"] == 1 and only["share_episodes_high"] == 1.0
     assert math.isnan(only["share_started_high"]) and math.isnan(only["share_ended_high"])
-    assert cl.markdown({"r": [only]}, 25_000, radius).splitlines()[2] == "| r | 0-25k | 0 | - | - | 1 | 1.00 | 0.00 | - | - | - |"
+    row = cl.markdown({"r": [only]}, 25_000, radius).splitlines()[2]
+    assert row == "| r | 0-25k | 0 | - | - | 1 | 1.00 | 0.00 | - | - | - |"  # nothing to count: '-'
     (run / "curriculum_episodes.csv").unlink()
     with pytest.raises(SystemExit):
         cl.main([str(run)])
