@@ -12,8 +12,10 @@ task goal is lifted:
   ``Q(s, g, pi(s, g))``, the AIM term ``r(g, g_d)`` and their weighted sum ``xi_q Q + xi_r r``
   (what the two steering terms maximise): the height where the sum peaks is where they push;
 * the share above the bar of the newest stored achieved goals (the targets ``L_d`` denoises
-  towards, and the goals HER relabels with: how often the object is in the air at all), and of
-  the diffusion model's own goals for the lifted-goal states.
+  towards, and the goals HER relabels with: how often the object is in the air at all), of
+  the diffusion model's own goals for the lifted-goal states, and of its goals for the recent
+  states whose object is in the air (held, as after a grasped start): whether it proposes goals
+  up where the object is up.
 
     python benchmarks/goal_height_probe.py runs/FetchPickAndPlace/dicurl/seed0 --heights 0,0.05,0.1,0.2,0.3,0.45
 """
@@ -52,7 +54,9 @@ def probe(run, heights: Sequence[float], table_z: float, above: float, max_rows:
     Returns:
         ``env_steps``, ``recent`` (transitions read) and ``rows`` (those with a lifted task
         goal), ``by_height`` (one dict per height: ``height``, ``q``, ``aim``, ``steering``),
-        ``stored_share_high`` (of the recent achieved goals) and ``diffusion_share_high``.
+        ``stored_share_high`` (of the recent achieved goals), ``diffusion_share_high`` and
+        ``diffusion_share_high_held`` (of the diffusion's goals for the recent states whose
+        achieved goal is above the bar; NaN without any).
     """
     loss = run.proposer.training_step.loss
     recent = newest(run.replay_buffer, max_rows)
@@ -69,12 +73,21 @@ def probe(run, heights: Sequence[float], table_z: float, above: float, max_rows:
         q = loss.q_value(lifted, state, goal).mean().item()
         aim = loss.aim_loss.reward(goal, aim_goal, scale=loss.aim_scale).mean().item()
         by_height.append({"height": height, "q": q, "aim": aim, "steering": loss.xi_q * q + loss.xi_r * aim})
-    generated = run.diffusion.sample(state, keep_graph=False)
+    up = recent[loss.tensor_keys.achieved_goal][:, 2] > table_z + above
+    held = recent[up]
     return {
         "env_steps": run.trainer.collected_frames, "recent": len(recent), "rows": len(lifted), "by_height": by_height,
-        "stored_share_high": (recent[loss.tensor_keys.achieved_goal][:, 2] > table_z + above).float().mean().item(),
-        "diffusion_share_high": (generated[:, 2] > table_z + above).float().mean().item(),
+        "stored_share_high": up.float().mean().item(),
+        "diffusion_share_high": _share_generated_high(run, state, table_z + above),
+        "diffusion_share_high_held": _share_generated_high(run, held[loss.tensor_keys.observation], table_z + above),
     }
+
+
+def _share_generated_high(run, states: torch.Tensor, bar: float) -> float:
+    """The share of the diffusion model's goals for ``states`` whose z is above ``bar`` (NaN without states)."""
+    if not len(states):
+        return float("nan")
+    return (run.diffusion.sample(states, keep_graph=False)[:, 2] > bar).float().mean().item()
 
 
 def markdown(name: str, result: dict, above: float) -> str:
@@ -88,7 +101,9 @@ def markdown(name: str, result: dict, above: float) -> str:
     lines += ["", f"- the newest {result['recent']} stored achieved goals (L_d's targets, HER's goals) more than {bar} "
               f"up: {result['stored_share_high']:.4f}",
               f"- the diffusion model's goals for the same states more than {bar} up: "
-              f"{result['diffusion_share_high']:.3f}"]
+              f"{result['diffusion_share_high']:.3f}",
+              f"- the diffusion model's goals for the recent states whose object is more than {bar} up: "
+              f"{result['diffusion_share_high_held']:.3f}"]
     return "\n".join(lines)
 
 

@@ -583,9 +583,16 @@ def test_goal_height_probe_reads_the_newest_checkpoint_without_touching_the_run(
         task_z, achieved_z = stored["task_goal"][:, 2], stored["achieved_goal"][:, 2]
         below_all = ghp.probe(run, [0.0], table_z=float(achieved_z.min()) - 1.0, above=0.05)
         assert below_all["stored_share_high"] == 1.0 and below_all["rows"] == len(stored) == 200
+        assert below_all["diffusion_share_high_held"] == 1.0  # every state held, every goal above a bar below all
+        assert math.isnan(ghp._share_generated_high(run, stored["observation"][:0], 0.0))
         bar = float(task_z.median())  # about half the task goals above it
+        sampled, sample = [], run.diffusion.sample
+        run.diffusion.sample = lambda states, **kwargs: sampled.append(states) or sample(states, **kwargs)
         half = ghp.probe(run, [0.0, 0.1], table_z=bar - 0.05, above=0.05)
         assert half["rows"] == int((task_z > bar).sum())
+        held = stored["observation"][achieved_z > bar]  # the diffusion's goals are asked for the held states too
+        assert [len(s) for s in sampled] == [half["rows"], len(held)] and half["rows"] != len(held)
+        torch.testing.assert_close(sampled[1], held)
         assert half["stored_share_high"] == float((achieved_z > bar).float().mean())
         assert [r["height"] for r in half["by_height"]] == [0.0, 0.1]
         with pytest.raises(ValueError, match="no stored transition has a lifted task goal"):
