@@ -24,7 +24,7 @@ import sample_efficiency as se  # noqa: E402
 import throughput as tp  # noqa: E402
 from paper_numbers import PAPER_STEPS_TO_SUCCESS  # noqa: E402
 from conftest import TINY_MAZE  # noqa: E402
-from torchrl_dicurl.envs import get_maze  # noqa: E402
+from torchrl_dicurl.envs import get_maze, gym_envs  # noqa: E402
 
 TINY_FETCH = (
     "agent.hidden_dim=16", "agent.num_layers=2", "agent.batch_size=16", "agent.updates_per_step=0.1",
@@ -473,23 +473,35 @@ def test_fetch_contact_reads_a_fetch_run_checkpoint(tmp_path):
     from torchrl_dicurl.trainers import Run, compose_config, train
     from torchrl_dicurl.viz.runs import load_run
 
-    cfg = compose_config("train_fetch", ["method=hgg", *TINY_FETCH, "checkpoint_every_steps=100",
-                                         "progress_bar=false", f"output_dir={tmp_path / 'run'}", "total_steps=300"])
+    cfg = compose_config("train_fetch", ["method=hgg", "env=FetchPickAndPlace", *TINY_FETCH,
+                                         "checkpoint_every_steps=100", "progress_bar=false",
+                                         f"output_dir={tmp_path / 'run'}", "total_steps=300"])
     train(cfg)
     with load_run(cfg.output_dir) as run:
         assert isinstance(run, Run) and run.trainer.collected_frames == 300
-        assert (run.cfg.method, run.cfg.env.name) == ("hgg", "FetchPush")
+        assert (run.cfg.method, run.cfg.env.name) == ("hgg", "FetchPickAndPlace")
         assert type(run.proposer).__name__ == "HGGGoalProposer"
         obs = run.eval_env.reset()
         # the slice read as "object relative to gripper" is that: object position - gripper position
         torch.testing.assert_close(obs["observation"][..., fc.OBJECT_REL_POS],
                                    obs["achieved_goal"] - obs["observation"][..., :3])
         stats = fc.contact_stats(run, episodes=3)
+        table_z = gym_envs(run.eval_env)[0].height_offset
+        starts, episode_stats = [], fc.episode_stats
+        with pytest.MonkeyPatch.context() as patch:  # what each grasped test episode started from
+            patch.setattr(fc, "episode_stats", lambda rollout, *args: starts.append(rollout["achieved_goal"][0, 2])
+                          or episode_stats(rollout, *args))
+            grasped = fc.contact_stats(run, episodes=3, grasp_start=1.0)
+        assert len(starts) == 3 and all(z > table_z + 0.05 for z in starts)  # every one in the gripper
+        assert all(env.grasp_start == 0.0 for env in gym_envs(run.eval_env))  # and the eval envs as they were
+        assert 0.0 <= grasped["held"] <= 1.0 and stats["held"] <= stats["lifted"] + 1e-9  # from the table: lift first
     assert 0.0 <= stats["lifted"] <= stats["moved"] <= 1.0 and 0.0 <= stats["success_rate"] <= 1.0
     assert 0.0 <= stats["closest"] <= 0.25  # the hard area's object starts at most ~0.21 m from the gripper
     assert stats["final_distance"] > 0.05 or stats["success_rate"] > 0
     text = fc.report([cfg.output_dir], episodes=2)
     assert text.splitlines()[2].startswith(f"| {Path(cfg.output_dir).as_posix()} | 300 |")
+    with pytest.raises(SystemExit):
+        fc.main([cfg.output_dir, "--grasp-start", "1.5"])
 
 
 def test_fetch_contact_tells_a_touched_and_a_lifted_object_from_an_untouched_one():
@@ -505,8 +517,18 @@ def test_fetch_contact_tells_a_touched_and_a_lifted_object_from_an_untouched_one
     pushed["next", "achieved_goal"][-1] += torch.tensor([0.03, 0.0, 0.0])
     lifted["next", "achieved_goal"][-1] += torch.tensor([0.0, 0.0, 0.03])
     lifted["desired_goal"][-1] = lifted["next", "achieved_goal"][-1] + torch.tensor([0.04, 0.0, 0.0])
-    stats = [fc.episode_stats(rollout, distance_threshold=0.05) for rollout in (still, pushed, lifted)]
-    assert [(s["moved"], s["lifted"]) for s in stats] == [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]
+    carried = lifted.clone()
+    carried["next", "achieved_goal"][-1, 2] = start[2] + 0.1  # in the air at the end
+    table_z = float(start[2])
+    stats = [fc.episode_stats(rollout, distance_threshold=0.05, table_z=table_z) for rollout in (still, pushed, lifted)]
+    assert [(s["moved"], s["lifted"], s["held"]) for s in stats] == [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 1.0, 0.0)]
+    assert fc.episode_stats(carried, 0.05, table_z)["held"] == 1.0
+    assert math.isnan(fc.episode_stats(carried, 0.05)["held"])  # no table height, no verdict
+    from types import SimpleNamespace
+    push = SimpleNamespace(eval_env=make_env("FetchPush", seed=0),
+                           cfg=SimpleNamespace(env=SimpleNamespace(name="FetchPush")))
+    with pytest.raises(ValueError, match="grasp_start=1.0 needs FetchPickAndPlace"):
+        fc.contact_stats(push, episodes=1, grasp_start=1.0)
     assert stats[2]["success"] == 1.0 and stats[2]["final_distance"] == pytest.approx(0.04, abs=1e-6)
     assert stats[0]["success"] == 0.0  # the hard area's goal is far from the object's start
     gripper_to_object = (still["next", "achieved_goal"] - still["next", "observation"][:, :3]).norm(dim=-1).min()
