@@ -35,7 +35,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl_dicurl.envs import gym_envs
 from torchrl_dicurl.envs.registration import FETCH_HORIZON
 from torchrl_dicurl.trainers import rollout_episodes
-from torchrl_dicurl.viz.runs import NotARunDirError, load_run
+from torchrl_dicurl.viz.runs import NotARunDirError, load_run, load_summary
 
 OBJECT_REL_POS = slice(6, 9)
 """The object's position relative to the gripper in gymnasium-robotics' 25-D Fetch observation."""
@@ -147,8 +147,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--grasp-start must be in [0, 1], got {args.grasp_start}")
     torch.set_num_threads(1)
     try:
+        if args.grasp_start > 0 and any(load_summary(d)["env"] != "FetchPickAndPlace" for d in args.run_dirs):
+            parser.error("--grasp-start needs FetchPickAndPlace runs: only its env starts with the object held")
         print(report(args.run_dirs, args.episodes, args.grasp_start))
-    except (NotARunDirError, ValueError) as error:  # not a run, no checkpoint, an older flat config; no grasp
+    except NotARunDirError as error:  # not a run, no checkpoint, or a flat config of an older version
         parser.error(str(error))
     return 0
 

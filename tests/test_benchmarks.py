@@ -467,7 +467,7 @@ def test_docstring_examples_run(module):
     assert result.failed == 0 and result.attempted > 0
 
 
-def test_fetch_contact_reads_a_fetch_run_checkpoint(tmp_path):
+def test_fetch_contact_reads_a_fetch_run_checkpoint(tmp_path, capsys):
     import fetch_contact as fc
 
     from torchrl_dicurl.trainers import Run, compose_config, train
@@ -502,6 +502,13 @@ def test_fetch_contact_reads_a_fetch_run_checkpoint(tmp_path):
     assert text.splitlines()[2].startswith(f"| {Path(cfg.output_dir).as_posix()} | 300 |")
     with pytest.raises(SystemExit):
         fc.main([cfg.output_dir, "--grasp-start", "1.5"])
+    summary = json.loads((Path(cfg.output_dir) / "summary.json").read_text())
+    (tmp_path / "push").mkdir()
+    (tmp_path / "push" / "summary.json").write_text(json.dumps({**summary, "env": "FetchPush"}))
+    (tmp_path / "push" / "metrics.csv").write_text((Path(cfg.output_dir) / "metrics.csv").read_text())
+    with pytest.raises(SystemExit):  # refused by name, before any checkpoint is read
+        fc.main([str(tmp_path / "push"), "--grasp-start", "1.0"])
+    assert "--grasp-start needs FetchPickAndPlace runs" in capsys.readouterr().err
 
 
 def test_fetch_contact_tells_a_touched_and_a_lifted_object_from_an_untouched_one():
