@@ -198,14 +198,19 @@ def test_grasp_start_is_a_share_of_episodes_and_off_by_default():
         gym.make("DiCuRLFetchPickAndPlace-v0", grasp_start=1.5)
 
 
-def test_the_teachers_task_starts_are_the_resets_starts_grasped_ones_too():
-    """HGG's initial-state term compares pooled episodes' starts with the tasks': with grasped
-    starts, a share of the tasks start in the gripper, as the env's resets do."""
+def test_the_teachers_task_starts_are_on_the_table_unless_grasped_task_starts():
+    """HGG's initial-state term compares pooled episodes' starts with the tasks': by default the
+    tasks start on the table as the test episodes do; with ``grasped_task_starts`` a share
+    ``grasp_start`` of them start in the gripper, as the env's resets do."""
     before, off = _PickAndPlaceWithoutGraspStarts(), gym.make("DiCuRLFetchPickAndPlace-v0").unwrapped
-    half = gym.make("DiCuRLFetchPickAndPlace-v0", grasp_start=0.5).unwrapped
-    for env in (before, off, half):
-        env.reset(seed=5)
-    np.testing.assert_array_equal(off.sample_initial_achieved_goals(500), before.sample_initial_achieved_goals(500))
+    table = gym.make("DiCuRLFetchPickAndPlace-v0", grasp_start=0.5).unwrapped
+    half = gym.make("DiCuRLFetchPickAndPlace-v0", grasp_start=0.5, grasped_task_starts=True).unwrapped
+    for env in (before, off, table, half):
+        env.reset()
+        env.np_random = np.random.default_rng(5)  # the same draws: a grasp_start reset draws once more
+    expected = before.sample_initial_achieved_goals(500)
+    np.testing.assert_array_equal(off.sample_initial_achieved_goals(500), expected)
+    np.testing.assert_array_equal(table.sample_initial_achieved_goals(500), expected)
     starts = half.sample_initial_achieved_goals(2000)
     held = starts[:, 2] > half.height_offset + 0.05
     assert 0.45 < held.mean() < 0.55
@@ -220,12 +225,19 @@ def test_the_teachers_task_starts_are_the_resets_starts_grasped_ones_too():
     np.testing.assert_allclose(np.asarray(on_table)[:, 1], gripper_y + OBJECT_Y_OFFSET, atol=1e-3)
 
 
-def test_grasp_start_reaches_the_training_env_only(fetch_config):
+def test_grasp_start_reaches_the_training_env_only(fetch_config, tmp_path):
     run = build_run(fetch_config("env=FetchPickAndPlace", "env.grasp_start=0.5"))
     assert gym_unwrapped(run.train_env).grasp_start == 0.5
     assert all(env.grasp_start == 0.0 for env in gym_envs(run.eval_env))  # the task's own starts
+    bar = gym_unwrapped(run.train_env).height_offset + 0.05
     task_starts = run.trainer._modules["curriculum"].initial_goal_sampler(1000)[:, 2]
-    assert 0.4 < (task_starts > gym_unwrapped(run.train_env).height_offset + 0.05).float().mean() < 0.6
+    assert (task_starts < bar).all()  # the teachers' tasks start where the test episodes do
+    run = build_run(fetch_config("env=FetchPickAndPlace", "env.grasp_start=0.5", "env.grasped_task_starts=true",
+                                 f"output_dir={tmp_path / 'grasped_task_starts'}"))
+    task_starts = run.trainer._modules["curriculum"].initial_goal_sampler(1000)[:, 2]
+    assert 0.4 < (task_starts > bar).float().mean() < 0.6
+    with pytest.raises(ValueError, match="env.grasped_task_starts .* set env.grasp_start > 0"):
+        fetch_config("env=FetchPickAndPlace", "env.grasped_task_starts=true")
     with pytest.raises(ValueError, match="env.grasp_start .* needs env=FetchPickAndPlace"):
         fetch_config("env=FetchPush", "env.grasp_start=0.5")
     with pytest.raises(ValueError, match=r"env.grasp_start must be in \[0, 1\]"):

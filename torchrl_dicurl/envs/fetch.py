@@ -244,6 +244,10 @@ class FetchPickAndPlaceHardEnv(FetchGoalAreaMixin, MujocoFetchPickAndPlaceEnv):
             pick-and-place training episodes from a grasped state, an exploration aid that is
             not part of the task: give it to a training env only. Defaults to ``0.0`` (every
             episode starts on the table; no random draw is made for it).
+        grasped_task_starts (bool, optional): whether the teachers' task samples
+            (:meth:`sample_initial_achieved_goals`) start in the gripper in the same share
+            ``grasp_start`` as the resets do. Defaults to ``False``: they start on the table,
+            as the test episodes do.
         **kwargs: go to gymnasium-robotics' ``MujocoFetchPickAndPlaceEnv``.
 
     Raises:
@@ -262,22 +266,25 @@ class FetchPickAndPlaceHardEnv(FetchGoalAreaMixin, MujocoFetchPickAndPlaceEnv):
 
     lift_goals = True
 
-    def __init__(self, goal_area: str = "hard", grasp_start: float = 0.0, **kwargs: Any) -> None:
+    def __init__(self, goal_area: str = "hard", grasp_start: float = 0.0, grasped_task_starts: bool = False,
+                 **kwargs: Any) -> None:
         if not 0.0 <= grasp_start <= 1.0:
             raise ValueError(f"grasp_start must be in [0, 1], got {grasp_start}")
         self.grasp_start = grasp_start  # before super().__init__, which resets the sim
+        self.grasped_task_starts = grasped_task_starts
         super().__init__(goal_area=goal_area, **kwargs)
 
     def sample_initial_achieved_goals(self, n: int) -> np.ndarray:
-        """Draw ``n`` object starts as this env's resets make them, ``(n, 3)``: on the table, or,
-        a share ``grasp_start`` of them, in the gripper where it starts (``initial_gripper_xpos``).
+        """Draw ``n`` object starts for the teachers' task samples, ``(n, 3)``: on the table, or,
+        with ``grasped_task_starts``, a share ``grasp_start`` of them in the gripper where it
+        starts (``initial_gripper_xpos``), as this env's resets make them.
 
-        The teachers weigh where each task starts (HGG's initial-state term): with grasped
-        starts, half of the episodes they steer start in the air, and a pooled episode that
-        started grasped is no farther from such a task than one on the table is from its own.
+        The teachers weigh where each task starts (HGG's initial-state term). With grasped task
+        starts, a pooled episode that started grasped is no farther from such a task than one on
+        the table is from its own; without them, the tasks start where the test episodes do.
         """
         starts = self._sample_object_starts(n)
-        if self.grasp_start > 0:
+        if self.grasped_task_starts and self.grasp_start > 0:
             starts[self.np_random.uniform(size=n) < self.grasp_start] = self.initial_gripper_xpos
         return starts
 

@@ -170,6 +170,7 @@ def make_task(cfg: TrainConfig) -> Task:
         train_kwargs["terminate_on_success"] = False  # the episode goes on past any goal
     if cfg.env.grasp_start > 0:
         train_kwargs["grasp_start"] = cfg.env.grasp_start  # an exploration aid: the eval env has none
+        train_kwargs["grasped_task_starts"] = cfg.env.grasped_task_starts
     env = make_env(cfg.env.name, seed=cfg.seed, device=cfg.device, **train_kwargs)
     if cfg.batched_eval:
         eval_env = make_serial_env(cfg.env.name, cfg.eval_episodes, seed=cfg.seed + 10_000, device=cfg.device, **kwargs)

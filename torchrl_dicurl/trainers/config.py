@@ -82,8 +82,11 @@ class EnvConfig:
         grasp_start: FetchPickAndPlace only: the share of *training* episodes that start with
             the object held in the gripper (:class:`~torchrl_dicurl.envs.fetch.FetchPickAndPlaceHardEnv`),
             the HER paper's exploration aid, not the task's and not the DiCuRL authors'. The
-            evaluation env always starts on the table; the teachers' task samples start in the
-            gripper in the same share. Defaults to 0 (no grasped starts).
+            evaluation env always starts on the table. Defaults to 0 (no grasped starts).
+        grasped_task_starts: with ``grasp_start > 0``, the teachers' task samples start in the
+            gripper in the same share (HGG's initial-state term then matches a pooled episode
+            that started grasped to tasks that do so too; commits cd1ffed to c8d2088 did this
+            always). Defaults to False: they start on the table, as the test episodes do.
     """
 
     name: str = "PointUMaze"
@@ -92,6 +95,7 @@ class EnvConfig:
     eval_success: str = "any"
     terminate_on_success: bool = True
     grasp_start: float = 0.0
+    grasped_task_starts: bool = False
 
     @property
     def is_fetch(self) -> bool:
@@ -458,6 +462,9 @@ def validate(cfg: TrainConfig) -> None:
     if cfg.env.grasp_start > 0 and cfg.env.name != "FetchPickAndPlace":
         errors.append(f"env.grasp_start starts episodes with the object in the gripper: it needs "
                       f"env=FetchPickAndPlace, not env={cfg.env.name}")
+    if cfg.env.grasped_task_starts and cfg.env.grasp_start == 0:
+        errors.append("env.grasped_task_starts starts the teachers' task samples in the gripper in the share "
+                      "env.grasp_start, which is 0: set env.grasp_start > 0 (e.g. 0.5) too")
     if "goal_area" in cfg.env.kwargs:  # the field names the task in summaries and tables
         errors.append("set env.goal_area, not env.kwargs.goal_area")
     if errors:
