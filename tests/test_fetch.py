@@ -526,6 +526,19 @@ def test_the_authors_fetch_preset_reaches_every_part_it_switches(fetch_config, t
         assert values and all(math.isfinite(v) for v in values), name
 
 
+def test_the_pickandplace_lift_preset_sets_its_three_settings_and_needs_pickandplace(fetch_config):
+    """``preset=pickandplace_lift``: grasped training starts, the AIM fitted to the task goals, Eq. 11's
+    AIM weight 20; the test episodes and the teachers' task samples still start on the table."""
+    run = build_run(fetch_config("env=FetchPickAndPlace", "method=dicurl", "preset=pickandplace_lift"))
+    bar = gym_unwrapped(run.train_env).height_offset + 0.05
+    got = (gym_unwrapped(run.train_env).grasp_start, run.aim_loss.tensor_keys.goal, run.proposer.training_step.loss.xi_r)
+    assert got == (0.5, "task_goal", 20.0)
+    assert all(env.grasp_start == 0.0 for env in gym_envs(run.eval_env))
+    assert (run.trainer._modules["curriculum"].initial_goal_sampler(500)[:, 2] < bar).all()
+    with pytest.raises(ValueError, match="env.grasp_start .* needs env=FetchPickAndPlace"):
+        fetch_config("env=FetchPush", "method=dicurl", "preset=pickandplace_lift")
+
+
 def test_energy_replay_priorities_are_the_episodes_energies_and_survive_a_resume(fetch_config, tiny_config):
     """``agent.replay_priority=energy``: HGG's and the authors' replay, its sum tree in the checkpoint."""
     train(fetch_config("method=dicurl", "agent.replay_priority=energy", "total_steps=200"))

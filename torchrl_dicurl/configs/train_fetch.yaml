@@ -4,7 +4,7 @@ defaults:
   - agent: ddpg_her
   - curriculum: fetch
   - env: FetchPush
-  - preset: null  # preset=authors_fetch: the authors' Fetch code's settings
+  - preset: null  # preset=authors_fetch: the authors' Fetch code's settings; preset=pickandplace_lift: PickAndPlace to 1.0
   - _self_
 
 method: ddpg_her
