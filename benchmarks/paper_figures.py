@@ -40,6 +40,9 @@ N_TEACHERS = "pointnmaze_teachers_cpu/runs"
 # DiCuRL's three PointNMaze seeds on the teachers' harness: seeds 0-1, then seed 2 in a later folder
 N_DICURL = ("pointnmaze_q_term_cpu/dicurl/runs", "pointnmaze_harness_cpu/runs/dicurl")
 FETCH = "fetch_cpu/runs"
+# the 3-seed, 250k-step hard FetchPush grid; runs not yet at 250k wait in fetch_push_grid_cpu/in_progress, out of the figure
+PUSH_GRID = "fetch_push_grid_cpu/runs/FetchPush"
+PICK = "fetch_pickandplace_cpu/runs/FetchPickAndPlace"
 TEACHER_LABELS = {"outpace": "OUTPACE", "gradient": "GRADIENT", "currot": "CURROT", "alp_gmm": "ALP-GMM",
                   "goal_gan": "GoalGAN", "vds": "VDS", "plr": "PLR", "acl": "ACL", "uniform": "uniform"}
 
@@ -114,12 +117,13 @@ FIGURES = [
     ]),
     PaperFigure("fig16_fetch", "Fig. 16: DiCuRL, HGG and DDPG + HER on FetchPush and FetchPickAndPlace with the "
                 "goals in the harder area (the paper: 5 seeds; here the committed runs, each drawn to where it stopped)", [
-        CurvePanel("FetchPush, hard goals", {"DiCuRL": f"{FETCH}/FetchPush/dicurl", "HGG": f"{FETCH}/FetchPush/hgg",
-                                             "DDPG + HER": f"{FETCH}/FetchPush/ddpg_her"}),
+        CurvePanel("FetchPush, hard goals (250k grid)", {"DiCuRL": f"{PUSH_GRID}/dicurl", "HGG": f"{PUSH_GRID}/hgg",
+                                                         "DDPG + HER": f"{PUSH_GRID}/ddpg_her"}),
         CurvePanel("FetchPickAndPlace, hard goals", {
+            "DiCuRL, preset=pickandplace_lift": f"{PICK}/dicurl_grasp_aimtask_xir20",
+            "DDPG + HER, env.grasp_start=0.5": f"{PICK}/ddpg_her_grasp",
             "DiCuRL": f"{FETCH}/FetchPickAndPlace/dicurl", "HGG": f"{FETCH}/FetchPickAndPlace/hgg",
-            "DDPG + HER": f"{FETCH}/FetchPickAndPlace/ddpg_her",
-            "DiCuRL, preset=authors_fetch": "fetch_pickandplace_cpu/runs/FetchPickAndPlace/dicurl_authors"}),
+            "DDPG + HER": f"{FETCH}/FetchPickAndPlace/ddpg_her"}),
     ]),
     PaperFigure("fig6_st", "Fig. 6: DiCuRL against its s_T strategy (Supp. B)", [
         CurvePanel("PointUMaze", {"DiCuRL": f"{U_GRID}/dicurl", "s_T strategy": f"{U_GRID}/dicurl_st"}),
