@@ -16,7 +16,8 @@ after the options are :class:`~torchrl_dicurl.trainers.TrainConfig`'s nested nam
 (``agent.hidden_dim=256``, ``curriculum.xi_q=0``); every job's config is composed, and refused
 with its bad settings named, before anything is launched.
 ``table`` reads the finished runs' ``summary.json`` and writes Table 2 and Table 4 with the
-paper's numbers beside ours, the per-seed table and the success curves (Markdown, CSV and PNG).
+paper's numbers beside ours, the per-seed table and the success curves (Markdown, CSV and PNG);
+``--windows STEPS`` adds the test success per window of STEPS env steps, per (env, method).
 It reads the nested configs of today's runs and the flat ones of runs written before the config
 was nested (``benchmarks/results/``).
 """
@@ -664,6 +665,74 @@ def progress_markdown(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+WINDOW_FIELDS = ("env", "method", "from_steps", "to_steps", "whole_span", "runs", "evaluations", "mean_success",
+                 "best_success", "mean_final_distance")
+"""``success_by_window.csv``'s columns (``table --windows STEPS``): one row per (env, method) and window."""
+
+WINDOW_CAPTION = (
+    "## Test success by window of env steps\n\n"
+    "Per (env, method): the evaluations in each window (after its first step, up to and including its last), "
+    "pooled over the runs: their mean and best success rate and mean final distance to the goal. A group's "
+    "windows stop at the smallest budget of its runs, so every run counts in every window; the bold row is "
+    "that whole span. Two learners on one budget compare window by window, not only at their first hit.\n")
+
+
+def window_rows(runs: Sequence[tuple[Path, dict[str, Any]]], window: int) -> list[dict[str, Any]]:
+    """The rows of :data:`WINDOW_FIELDS` for runs (dir, summary), windows of ``window`` env steps.
+
+    Each (env, method) group gets its windows up to the smallest budget of its runs, then one
+    row for that whole span (``whole_span`` true).
+
+    Raises:
+        UsageError: ``window`` is not positive.
+    """
+    import numpy as np
+
+    from torchrl_dicurl.viz.curves import load_metrics
+    from torchrl_dicurl.viz.runs import run_env, run_method
+
+    if window <= 0:
+        raise UsageError(f"--windows must be a positive number of env steps, got {window}")
+    groups: dict[tuple[str, str], list[tuple[dict[str, np.ndarray], int]]] = defaultdict(list)
+    for run_dir, summary in runs:
+        groups[(run_env(summary), run_method(summary))].append((load_metrics(run_dir), run_budget(summary)))
+    rows = []
+    for env in _ordered_envs(groups):
+        for method in _ordered_methods(groups):
+            group = groups.get((env, method))
+            if not group:
+                continue
+            span = min(budget for _, budget in group)
+            bounds = [(lo, min(lo + window, span), False) for lo in range(0, span, window)] + [(0, span, True)]
+            for lo, hi, whole in bounds:
+                picked = [{k: v[(m["env_steps"] > lo) & (m["env_steps"] <= hi)] for k, v in m.items()} for m, _ in group]
+                success = np.concatenate([p["success_rate"] for p in picked])
+                distance = [p["mean_final_distance"] for p in picked if "mean_final_distance" in p]
+                rows.append({"env": env, "method": method, "from_steps": lo, "to_steps": hi, "whole_span": whole,
+                             "runs": len(group),
+                             "evaluations": len(success),
+                             "mean_success": round(float(success.mean()), 4) if len(success) else None,
+                             "best_success": round(float(success.max()), 4) if len(success) else None,
+                             "mean_final_distance": (round(float(np.concatenate(distance).mean()), 4)
+                                                     if len(distance) == len(group) and len(success) else None)})
+    return rows
+
+
+def window_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The rows of :func:`window_rows` as a Markdown table, each group's whole span in bold."""
+    lines = ["| env | method | env steps | runs | evaluations | mean success | best | mean final distance |",
+             "|---|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        cells = ["—" if r[k] is None else f"{r[k]:.{digits}f}"
+                 for k, digits in (("mean_success", 3), ("best_success", 1), ("mean_final_distance", 3))]
+        steps = f"{r['from_steps']:,}-{r['to_steps']:,}"
+        if r["whole_span"]:
+            steps, cells = f"**{steps}**", [f"**{c}**" for c in cells]
+        label = METHOD_LABELS.get(r["method"], r["method"])
+        lines.append(f"| {r['env']} | {label} | {steps} | {r['runs']} | {r['evaluations']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_csv(path: Path, rows: Sequence[dict[str, Any]], fields: Sequence[str]) -> Path:
     """Writes ``rows`` with ``fields`` as columns (``None`` as an empty cell)."""
     with path.open("w", newline="") as f:
@@ -690,7 +759,7 @@ def _notes(threshold: float) -> str:
 
 
 def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: str | None = None,
-                 plot: bool = True) -> list[Path]:
+                 plot: bool = True, window: int | None = None) -> list[Path]:
     """Writes Tables 2 and 4, the per-seed and curriculum-progress tables (Markdown + CSV) and the
     success curves.
 
@@ -699,17 +768,20 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
         out_dir: where the files go (created if needed).
         command: the command line recorded at the top of the Markdown file.
         plot: also draw ``success_curves.png`` (:func:`torchrl_dicurl.viz.plot_success_by_env`).
+        window: also write ``success_by_window.csv`` and its section, windows of this many env
+            steps (:func:`window_rows`).
 
     Returns:
         The files written: ``sample_efficiency.md``, ``table2_steps_to_1.0.csv``,
-        ``table4_steps_to_0.3.csv``, ``honest_steps.csv``, ``per_seed.csv``, ``curriculum_progress.csv``
-        and ``success_curves.png``.
+        ``table4_steps_to_0.3.csv``, ``honest_steps.csv``, ``per_seed.csv``, ``curriculum_progress.csv``,
+        ``success_by_window.csv`` (with ``window``) and ``success_curves.png``.
     """
     from torchrl_dicurl.viz.runs import load_summary, run_names
 
     run_dirs = find_runs(paths)
     summaries = [load_summary(d) for d in run_dirs]
     groups = group_summaries(summaries)
+    windows = None if window is None else window_rows(list(zip(run_dirs, summaries)), window)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     date = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
@@ -736,6 +808,9 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
     progress = progress_rows(list(zip(run_names(run_dirs), run_dirs, summaries)))
     written.append(write_csv(out / "curriculum_progress.csv", progress, PROGRESS_FIELDS))
     parts += [PROGRESS_CAPTION, progress_markdown(progress)]
+    if windows is not None:
+        written.append(write_csv(out / "success_by_window.csv", windows, WINDOW_FIELDS))
+        parts += [WINDOW_CAPTION, window_markdown(windows)]
     if plot:
         written.append(_plot(run_dirs, out / "success_curves.png"))
         parts += ["## Success curves\n", "Mean test success rate over seeds, +-1 std band (paper Fig. 1).\n",
@@ -802,7 +877,7 @@ def make_tables(args: argparse.Namespace) -> int:
 
     command = shlex.join(["python", "benchmarks/sample_efficiency.py", *map(repo_relative, args.argv)])
     try:
-        written = write_report(args.paths, args.out, command=command, plot=not args.no_plot)
+        written = write_report(args.paths, args.out, command=command, plot=not args.no_plot, window=args.windows)
     except NotARunDirError as error:
         raise UsageError(str(error)) from error
     for path in written:
@@ -864,6 +939,8 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument("--out", type=Path, default=Path("benchmarks/results/sample_efficiency"),
                        help="output folder (default: %(default)s)")
     table.add_argument("--no-plot", action="store_true", help="skip success_curves.png")
+    table.add_argument("--windows", type=int, metavar="STEPS",
+                       help="also tabulate test success by window of STEPS env steps (success_by_window.csv)")
     table.set_defaults(func=make_tables)
     return parser
 

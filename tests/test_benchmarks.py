@@ -410,6 +410,35 @@ def test_ablations_are_rows_of_their_own(tmp_path, flat):
             "full": "dicurl", "no_q": "dicurl_no_q", "no_aim": "dicurl_no_aim", "sac": "sac"}
 
 
+def test_success_by_window_pools_a_groups_runs_up_to_its_smallest_budget(tmp_path, capsys):
+    """``table --windows``: per (env, method), the evaluations of each window pooled over the runs,
+    windows cut at the group's smallest budget, then that whole span."""
+    root = tmp_path / "grid"
+    for seed in (0, 1):
+        write_fake_run(root / f"ours{seed}", "FetchPush", "ddpg_her", seed, None, None)  # success 0.0, 0.1, ... at 10k, 20k, ...
+    short = json.loads((root / "ours1" / "summary.json").read_text())
+    (root / "ours1" / "summary.json").write_text(json.dumps({**short, "budget_steps": 40_000}))
+    write_fake_run(root / "peer0", "FetchPush", "sb3_ddpg_her", 0, None, None)
+    assert se.main(["table", str(root), "--out", str(tmp_path / "out"), "--no-plot", "--windows", "25000"]) == 0
+    with open(tmp_path / "out" / "success_by_window.csv") as f:
+        rows = {(r["method"], r["from_steps"], r["to_steps"]): r for r in csv.DictReader(f)}
+    assert set(rows) == {("ddpg_her", "0", "25000"), ("ddpg_her", "25000", "40000"), ("ddpg_her", "0", "40000"),
+                         ("sb3_ddpg_her", "0", "25000"), ("sb3_ddpg_her", "25000", "50000"),
+                         ("sb3_ddpg_her", "50000", "60000"), ("sb3_ddpg_her", "0", "60000")}
+    first, second, whole = (rows[("ddpg_her", lo, hi)] for lo, hi in (("0", "25000"), ("25000", "40000"), ("0", "40000")))
+    assert (first["evaluations"], float(first["mean_success"]), float(first["best_success"])) == ("4", 0.05, 0.1)
+    assert (second["evaluations"], float(second["mean_success"])) == ("4", 0.25)  # 30k and 40k of both seeds
+    assert (whole["whole_span"], whole["runs"], whole["evaluations"], float(whole["mean_success"])) == ("True", "2", "8", 0.15)
+    assert float(whole["mean_final_distance"]) == 1.0
+    text = (tmp_path / "out" / "sample_efficiency.md").read_text()
+    assert "| FetchPush | DDPG + HER (Fetch) | **0-40,000** | 2 | 8 | **0.150** | **0.3** | **1.000** |" in text
+    assert "| FetchPush | DDPG + HER (Fetch) | 25,000-40,000 | 2 | 4 | 0.250 | 0.3 | 1.000 |" in text
+    with pytest.raises(SystemExit):
+        se.main(["table", str(root), "--out", str(tmp_path / "bad"), "--windows", "0"])
+    assert "--windows must be a positive number of env steps, got 0" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()  # refused before anything is written
+
+
 @pytest.mark.parametrize("flat", [False, True], ids=["nested", "flat"])
 def test_standard_area_fetch_runs_are_a_task_of_their_own(tmp_path, flat):
     root = tmp_path / "grid"
@@ -453,9 +482,15 @@ COMMITTED_GRIDS = sorted(p.parent for p in (REPO / "benchmarks" / "results").glo
 def test_committed_tables_are_what_the_table_command_prints_from_the_committed_runs(results, tmp_path):
     """A results folder with ``runs/`` (their summaries and metrics) and ``tables/``: rerunning
     the table command on the runs gives the committed CSV tables, number for number."""
-    se.write_report([results / "runs"], tmp_path, plot=False)
-    for name in ("table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv", "honest_steps.csv", "per_seed.csv",
-                 "curriculum_progress.csv"):
+    names = ["table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv", "honest_steps.csv", "per_seed.csv",
+             "curriculum_progress.csv"]
+    window = None
+    if (results / "tables" / "success_by_window.csv").is_file():  # written with --windows: its first window's width
+        names.append("success_by_window.csv")
+        with open(results / "tables" / "success_by_window.csv") as f:
+            window = int(next(csv.DictReader(f))["to_steps"])
+    se.write_report([results / "runs"], tmp_path, plot=False, window=window)
+    for name in names:
         assert (tmp_path / name).read_text() == (results / "tables" / name).read_text(), name
 
 
