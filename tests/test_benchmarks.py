@@ -365,12 +365,14 @@ def test_flat_and_nested_configs_are_compared_setting_by_setting(tmp_path):
                  hidden_dim=256, batch_size=256, curriculum_batch_size=700, curriculum_iterations=50, aim_lambda=25.0)
     _with_config(write_fake_run(root / "new", "PointUMaze", "dicurl", 1, 12_000, None),
                  agent__hidden_dim=256, agent__batch_size=256, curriculum__batch_size=700, curriculum__iterations=300,
-                 curriculum__aim_lambda=25.0)
+                 curriculum__aim_lambda=25.0, curriculum__pool_order="uniform", agent__tau=0.01)
     report, *_ = se.write_report([root], tmp_path / "out", plot=False)
     warnings = [line for line in report.read_text().splitlines() if line.startswith("- Warning")]
-    assert warnings == [
+    assert warnings == [  # settings the old run predates are one line, not a difference each
         "- Warning, pooled runs with different settings: "
-        "PointUMaze / dicurl: curriculum.iterations differs (300, 50)"]
+        "PointUMaze / dicurl: curriculum.iterations differs (300, 50)",
+        "- Warning, pooled runs with different settings: PointUMaze / dicurl: 2 settings recorded by only some "
+        "runs (added since the others ran): agent.tau, curriculum.pool_order"]
 
 
 def test_report_says_what_the_runs_ran_on(tmp_path):
