@@ -35,7 +35,7 @@ import statistics
 import subprocess
 import sys
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -377,18 +377,14 @@ def honest_rows(groups: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dic
     """One row per (env, method): every run counted, a run that never reached a threshold (or
     never held success >= 0.9 for 5 evaluations) at its budget; the final and last-10 % success."""
     rows = []
-    for env in _ordered_envs(groups):
-        for method in _ordered_methods(groups):
-            runs = groups.get((env, method))
-            if not runs:
-                continue
-            row = {"env": env, "method": method, "runs": len(runs), "budget": max(run_budget(s) for s in runs),
-                   "final_success_mean": _mean_of(runs, "final_success_rate"),
-                   "last_10pct_success_mean": _mean_of(runs, "mean_success_last_10pct")}
-            for column, key in HONEST_KEYS.items():
-                stat = at_budget(runs, key)
-                row.update(dict(zip((f"{column}_reached", f"{column}_mean", f"{column}_std"), stat or (None,) * 3)))
-            rows.append(row)
+    for env, method, runs in _groups_in_order(groups):
+        row = {"env": env, "method": method, "runs": len(runs), "budget": max(run_budget(s) for s in runs),
+               "final_success_mean": _mean_of(runs, "final_success_rate"),
+               "last_10pct_success_mean": _mean_of(runs, "mean_success_last_10pct")}
+        for column, key in HONEST_KEYS.items():
+            stat = at_budget(runs, key)
+            row.update(dict(zip((f"{column}_reached", f"{column}_mean", f"{column}_std"), stat or (None,) * 3)))
+        rows.append(row)
     return rows
 
 
@@ -532,6 +528,14 @@ def _ordered_methods(groups: dict[tuple[str, str], Any]) -> list[str]:
     methods = {method for _, method in groups} | set(METHOD_TO_PAPER)
     known = [m for m in METHOD_LABELS if m in methods]
     return known + sorted(methods - set(known))
+
+
+def _groups_in_order(groups: dict[tuple[str, str], list[Any]]) -> Iterator[tuple[str, str, list[Any]]]:
+    """``(env, method, runs)`` of each group that holds runs, in the tables' order."""
+    for env in _ordered_envs(groups):
+        for method in _ordered_methods(groups):
+            if groups.get((env, method)):
+                yield env, method, groups[(env, method)]
 
 
 def _paper_text(entry: tuple[int, int] | None) -> str:
@@ -707,24 +711,19 @@ def window_rows(runs: Sequence[tuple[Path, dict[str, Any]]], window: int) -> lis
     for run_dir, summary in runs:
         groups[(run_env(summary), run_method(summary))].append((load_metrics(run_dir), run_budget(summary)))
     rows = []
-    for env in _ordered_envs(groups):
-        for method in _ordered_methods(groups):
-            group = groups.get((env, method))
-            if not group:
-                continue
-            span = min(budget for _, budget in group)
-            bounds = [(lo, min(lo + window, span), False) for lo in range(0, span, window)] + [(0, span, True)]
-            for lo, hi, whole in bounds:
-                picked = [{k: v[(m["env_steps"] > lo) & (m["env_steps"] <= hi)] for k, v in m.items()} for m, _ in group]
-                success = np.concatenate([p["success_rate"] for p in picked])
-                distance = [p["mean_final_distance"] for p in picked if "mean_final_distance" in p]
-                rows.append({"env": env, "method": method, "from_steps": lo, "to_steps": hi, "whole_span": whole,
-                             "runs": len(group),
-                             "evaluations": len(success),
-                             "mean_success": round(float(success.mean()), 4) if len(success) else None,
-                             "best_success": round(float(success.max()), 4) if len(success) else None,
-                             "mean_final_distance": (round(float(np.concatenate(distance).mean()), 4)
-                                                     if len(distance) == len(group) and len(success) else None)})
+    for env, method, group in _groups_in_order(groups):
+        span = min(budget for _, budget in group)
+        bounds = [(lo, min(lo + window, span), False) for lo in range(0, span, window)] + [(0, span, True)]
+        for lo, hi, whole in bounds:
+            picked = [{k: v[(m["env_steps"] > lo) & (m["env_steps"] <= hi)] for k, v in m.items()} for m, _ in group]
+            success = np.concatenate([p["success_rate"] for p in picked])
+            distance = [p["mean_final_distance"] for p in picked if "mean_final_distance" in p]
+            rows.append({"env": env, "method": method, "from_steps": lo, "to_steps": hi, "whole_span": whole,
+                         "runs": len(group), "evaluations": len(success),
+                         "mean_success": round(float(success.mean()), 4) if len(success) else None,
+                         "best_success": round(float(success.max()), 4) if len(success) else None,
+                         "mean_final_distance": (round(float(np.concatenate(distance).mean()), 4)
+                                                 if len(distance) == len(group) and len(success) else None)})
     return rows
 
 
