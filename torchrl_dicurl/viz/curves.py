@@ -131,7 +131,7 @@ def plot_success_curves(
     ax.set_ylabel("test success rate")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize="small")
+    ax.legend(loc="best", fontsize="small")  # curves that never rise fill the lower right
     if title:
         ax.set_title(title)
     return ax
