@@ -499,8 +499,9 @@ def setting_differences(groups: dict[tuple[str, str], list[dict[str, Any]]]) -> 
         >>> setting_differences({("PointUMaze", "dicurl"): runs})
         ['PointUMaze / dicurl: total_steps differs (100000, 50000)']
         >>> runs[0]["config"]["curriculum"]["pool_order"] = "uniform"  # a setting the older, flat run did not have
-        >>> setting_differences({("PointUMaze", "dicurl"): runs})[1]
-        'PointUMaze / dicurl: 1 setting recorded by only some runs (added since the others ran): curriculum.pool_order'
+        >>> setting_differences({("PointUMaze", "dicurl"): runs})[1]  # doctest: +NORMALIZE_WHITESPACE
+        'PointUMaze / dicurl: 1 setting only some runs record (the library added or dropped them between the
+        runs): curriculum.pool_order'
     """
     lines = []
     for (env, method), runs in sorted(groups.items()):
@@ -508,14 +509,14 @@ def setting_differences(groups: dict[tuple[str, str], list[dict[str, Any]]]) -> 
         unrecorded = []
         for key in sorted({k for c in configs for k in c} - RUN_ONLY_FIELDS):
             if not all(key in c for c in configs):
-                unrecorded.append(key)  # a setting added after the older runs: listed, not called a difference
+                unrecorded.append(key)  # added or dropped between the runs: listed, not called a difference
                 continue
             values = sorted({json.dumps(c[key], sort_keys=True) for c in configs})
             if len(values) > 1:
                 lines.append(f"{env} / {method}: {key} differs ({', '.join(values)})")
         if unrecorded:
-            lines.append(f"{env} / {method}: {len(unrecorded)} setting{'s' * (len(unrecorded) != 1)} recorded by "
-                         f"only some runs (added since the others ran): {', '.join(unrecorded)}")
+            lines.append(f"{env} / {method}: {len(unrecorded)} setting{'s' * (len(unrecorded) != 1)} only some runs "
+                         f"record (the library added or dropped them between the runs): {', '.join(unrecorded)}")
     return lines
 
 

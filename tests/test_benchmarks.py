@@ -371,8 +371,8 @@ def test_flat_and_nested_configs_are_compared_setting_by_setting(tmp_path):
     assert warnings == [  # settings the old run predates are one line, not a difference each
         "- Warning, pooled runs with different settings: "
         "PointUMaze / dicurl: curriculum.iterations differs (300, 50)",
-        "- Warning, pooled runs with different settings: PointUMaze / dicurl: 2 settings recorded by only some "
-        "runs (added since the others ran): agent.tau, curriculum.pool_order"]
+        "- Warning, pooled runs with different settings: PointUMaze / dicurl: 2 settings only some runs record "
+        "(the library added or dropped them between the runs): agent.tau, curriculum.pool_order"]
 
 
 def test_report_says_what_the_runs_ran_on(tmp_path):
