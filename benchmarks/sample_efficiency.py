@@ -692,8 +692,8 @@ WINDOW_CAPTION = (
     "that whole span. Two learners on one budget compare window by window, not only at their first hit.\n")
 
 
-def window_rows(runs: Sequence[tuple[Path, dict[str, Any]]], window: int) -> list[dict[str, Any]]:
-    """The rows of :data:`WINDOW_FIELDS` for runs (dir, summary), windows of ``window`` env steps.
+def window_rows(run_dirs: Sequence[Path], window: int) -> list[dict[str, Any]]:
+    """The rows of :data:`WINDOW_FIELDS` for finished run dirs, windows of ``window`` env steps.
 
     Each (env, method) group gets its windows up to the smallest budget of its runs, then one
     row for that whole span (``whole_span`` true).
@@ -704,13 +704,12 @@ def window_rows(runs: Sequence[tuple[Path, dict[str, Any]]], window: int) -> lis
     import numpy as np
 
     from torchrl_dicurl.viz.curves import load_metrics
-    from torchrl_dicurl.viz.runs import run_env, run_method
+    from torchrl_dicurl.viz.runs import group_runs, load_summary
 
     if window <= 0:
         raise UsageError(f"--windows must be a positive number of env steps, got {window}")
-    groups: dict[tuple[str, str], list[tuple[dict[str, np.ndarray], int]]] = defaultdict(list)
-    for run_dir, summary in runs:
-        groups[(run_env(summary), run_method(summary))].append((load_metrics(run_dir), run_budget(summary)))
+    groups = {key: [(load_metrics(d), run_budget(load_summary(d))) for d in dirs]
+              for key, dirs in group_runs(run_dirs).items()}
     rows = []
     for env, method, group in _groups_in_order(groups):
         span = min(budget for _, budget in group)
@@ -791,7 +790,7 @@ def write_report(paths: Sequence[str | Path], out_dir: str | Path, *, command: s
     run_dirs = find_runs(paths)
     summaries = [load_summary(d) for d in run_dirs]
     groups = group_summaries(summaries)
-    windows = None if window is None else window_rows(list(zip(run_dirs, summaries)), window)
+    windows = None if window is None else window_rows(run_dirs, window)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     date = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")

@@ -487,10 +487,10 @@ def test_committed_tables_are_what_the_table_command_prints_from_the_committed_r
     names = ["table2_steps_to_1.0.csv", "table4_steps_to_0.3.csv", "honest_steps.csv", "per_seed.csv",
              "curriculum_progress.csv"]
     window = None
-    if (results / "tables" / "success_by_window.csv").is_file():  # written with --windows: its first window's width
+    if (results / "tables" / "success_by_window.csv").is_file():  # written with --windows: its widest window
         names.append("success_by_window.csv")
         with open(results / "tables" / "success_by_window.csv") as f:
-            window = int(next(csv.DictReader(f))["to_steps"])
+            window = max(int(r["to_steps"]) - int(r["from_steps"]) for r in csv.DictReader(f) if r["whole_span"] == "False")
     se.write_report([results / "runs"], tmp_path, plot=False, window=window)
     for name in names:
         assert (tmp_path / name).read_text() == (results / "tables" / name).read_text(), name
